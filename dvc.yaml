@@ -1,0 +1,10 @@
+stages:
+  # @simulate
+  # @triangulate
+  # @fit_poses
+  # @filter
+  # @align
+  # @normalise
+  # @augment
+  # @train
+  # @evaluate

@@ -1,0 +1,40 @@
+"""Sections shared by several stages."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict
+
+
+class ParamsSection(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+
+
+class PathsParams(ParamsSection):
+    """Every artifact location, declared once; dvc.yaml refers to these as ${paths.*}.
+
+    Paths are relative to the directory that holds params.yaml (DVC runs stages there).
+    """
+
+    raw: str = "data/raw"
+    truth: str = "data/truth"
+    markers: str = "data/markers.parquet"
+    demos: str = "data/demos"
+    filtered: str = "data/filtered"
+    aligned: str = "data/aligned"
+    normalised: str = "data/normalised"
+    augmented: str = "data/augmented"
+    models: str = "models"
+    dvclive: str = "dvclive"
+    eval: str = "eval"
+    reports: str = "reports"
+
+
+UpAxis = Literal["x", "y", "z", "-x", "-y", "-z"]
+
+
+class SceneParams(ParamsSection):
+    """Facts about the lab: which world axis points up (the tracker's frame need not be z-up)."""
+
+    up_axis: UpAxis = "y"

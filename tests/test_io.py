@@ -1,0 +1,90 @@
+"""Atomic, schema-checked artifact I/O."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+import yaml
+
+from schemas.contract import ContractError
+from schemas.demos import SceneRow, TrajectoryRow
+from schemas.params.base import SceneParams
+from tests.test_contract import trajectory
+from tptraj import io
+
+
+def test_round_trip(tmp_path: Path) -> None:
+    df = trajectory()
+    io.write_table(df, TrajectoryRow, tmp_path / "t.parquet")
+    back = io.read_table(tmp_path / "t.parquet", TrajectoryRow)
+    pd.testing.assert_frame_equal(back, df, check_dtype=False)
+
+
+def test_same_data_same_bytes(tmp_path: Path) -> None:
+    io.write_table(trajectory(), TrajectoryRow, tmp_path / "a.parquet")
+    io.write_table(trajectory(), TrajectoryRow, tmp_path / "b.parquet")
+    assert (tmp_path / "a.parquet").read_bytes() == (tmp_path / "b.parquet").read_bytes()
+
+
+def test_interrupted_write_keeps_old_artifact(tmp_path: Path, monkeypatch) -> None:
+    target = tmp_path / "t.parquet"
+    io.write_table(trajectory(), TrajectoryRow, target)
+    before = target.read_bytes()
+
+    def boom(*args, **kwargs):
+        Path(args[1]).write_bytes(b"partial")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(pq, "write_table", boom)
+    with pytest.raises(KeyboardInterrupt):
+        io.write_table(trajectory(3), TrajectoryRow, target)
+    assert target.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["t.parquet"]
+
+
+def test_invalid_table_is_not_written(tmp_path: Path) -> None:
+    with pytest.raises(ContractError):
+        io.write_table(trajectory().assign(x=float("nan")), TrajectoryRow, tmp_path / "t.parquet")
+    assert not (tmp_path / "t.parquet").exists()
+
+
+def test_reader_checks_schema_name_first(tmp_path: Path) -> None:
+    io.write_table(trajectory(), TrajectoryRow, tmp_path / "t.parquet")
+    with pytest.raises(ContractError, match="written as TrajectoryRow v1, expected SceneRow"):
+        io.read_table(tmp_path / "t.parquet", SceneRow)
+
+
+def test_reader_rejects_foreign_parquet(tmp_path: Path) -> None:
+    pq.write_table(pa.Table.from_pandas(trajectory()), tmp_path / "f.parquet")
+    with pytest.raises(ContractError, match="no tptraj schema metadata"):
+        io.read_table(tmp_path / "f.parquet", TrajectoryRow)
+
+
+def test_reader_accepts_large_string(tmp_path: Path) -> None:
+    from schemas.contract import arrow_schema
+
+    schema = arrow_schema(TrajectoryRow)
+    idx = schema.get_field_index("demo_id")
+    schema = schema.set(idx, pa.field("demo_id", pa.large_string(), nullable=False))
+    table = pa.Table.from_pandas(trajectory(), schema=schema, preserve_index=False)
+    pq.write_table(table, tmp_path / "l.parquet")
+    assert len(io.read_table(tmp_path / "l.parquet", TrajectoryRow)) == 8
+
+
+def test_json_atomic_and_sorted(tmp_path: Path) -> None:
+    io.write_json({"b": 1, "a": [1.5]}, tmp_path / "r.json")
+    assert (tmp_path / "r.json").read_text() == '{\n  "a": [\n    1.5\n  ],\n  "b": 1\n}\n'
+
+
+def test_params_unknown_key_rejected(tmp_path: Path) -> None:
+    path = tmp_path / "params.yaml"
+    path.write_text(yaml.safe_dump({"scene": {"up_axis": "y", "bogus": 1}}))
+    with pytest.raises(ValueError, match=r"params 'scene.bogus': Extra inputs"):
+        io.load_params("scene", SceneParams, path)
+    path.write_text(yaml.safe_dump({"scene": {"up_axis": "w"}}))
+    with pytest.raises(ValueError, match=r"params 'scene.up_axis'"):
+        io.load_params("scene", SceneParams, path)

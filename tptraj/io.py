@@ -1,0 +1,147 @@
+"""Atomic, schema-checked reads and writes of Parquet and JSON artifacts, and params loading.
+
+Every write goes to a temporary file in the target directory and is renamed into place, so an
+interrupted stage never leaves a half-written artifact (the old one stays intact). Parquet
+files carry their schema model's name, version and JSON schema in the file metadata; readers
+check that before the data.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import IO, Any, TypeVar
+
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+import yaml
+from pydantic import BaseModel, ValidationError
+
+from schemas.contract import (
+    METADATA_KEY,
+    ArtifactRow,
+    ContractError,
+    arrow_schema,
+    coerce_frame,
+    column_specs,
+    validate_frame,
+)
+
+PathLike = str | os.PathLike[str]
+P = TypeVar("P", bound=BaseModel)
+
+
+@contextmanager
+def atomic_path(path: PathLike, suffix: str = "") -> Iterator[Path]:
+    """Yield a temporary path beside `path`; rename it onto `path` only if the block succeeds."""
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix + ".tmp",
+                                    dir=target.parent)
+    os.close(fd)
+    tmp = Path(tmp_name)
+    try:
+        yield tmp
+        os.replace(tmp, target)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+@contextmanager
+def atomic_open(path: PathLike, mode: str = "w", **kwargs: Any) -> Iterator[IO[Any]]:
+    """Open a temporary file for writing; it replaces `path` only when the block succeeds."""
+    with atomic_path(path) as tmp, open(tmp, mode, **kwargs) as handle:
+        yield handle
+
+
+def write_table(df: pd.DataFrame, model: type[ArtifactRow], path: PathLike,
+                artifact: str | None = None) -> None:
+    """Validate `df` against `model` and write it atomically as Parquet."""
+    name = artifact or str(path)
+    validate_frame(df, model, name)
+    table = pa.Table.from_pandas(coerce_frame(df, model), schema=arrow_schema(model),
+                                 preserve_index=False)
+    with atomic_path(path, ".parquet") as tmp:
+        pq.write_table(table, tmp)
+
+
+def read_table(path: PathLike, model: type[ArtifactRow]) -> pd.DataFrame:
+    """Read a Parquet artifact, checking its stored schema, then its columns and rules."""
+    name = str(path)
+    if not Path(path).exists():
+        raise FileNotFoundError(f"{name}: artifact not found (expected a {model.__name__} table)")
+    schema = pq.read_schema(path)
+    meta = (schema.metadata or {}).get(METADATA_KEY)
+    if meta is None:
+        raise ContractError(f"{name}: no tptraj schema metadata (expected {model.__name__})")
+    info = json.loads(meta)
+    if info.get("name") != model.__name__ or info.get("version") != model.schema_version:
+        raise ContractError(
+            f"{name}: written as {info.get('name')} v{info.get('version')}, "
+            f"expected {model.__name__} v{model.schema_version}"
+        )
+    expected = {s.name: s.kind for s in column_specs(model)}
+    arrow_kinds = {"str": (pa.string(), pa.large_string()), "int": (pa.int64(),),
+                   "float": (pa.float64(),), "bool": (pa.bool_(),)}
+    for field in schema:
+        if field.name not in expected:
+            raise ContractError(f"{name}: unknown column '{field.name}'")
+        if field.type not in arrow_kinds[expected[field.name]]:
+            raise ContractError(f"{name}: column '{field.name}' has Arrow type {field.type}, "
+                                f"expected {expected[field.name]}")
+    df = pq.read_table(path).to_pandas()
+    for col, kind in expected.items():
+        if kind == "str" and col in df.columns:
+            df[col] = df[col].astype(object)
+    validate_frame(df, model, name)
+    return df
+
+
+def write_json(obj: Any, path: PathLike) -> None:
+    """Write JSON atomically, sorted keys, so the same content gives the same bytes."""
+    with atomic_open(path, "w", encoding="utf-8") as handle:
+        json.dump(obj, handle, indent=2, sort_keys=True, allow_nan=False)
+        handle.write("\n")
+
+
+def read_json(path: PathLike) -> Any:
+    with open(path, encoding="utf-8") as handle:
+        try:
+            return json.load(handle)
+        except json.JSONDecodeError as err:
+            raise ValueError(f"{path}: line {err.lineno} column {err.colno}: invalid JSON "
+                             f"({err.msg})") from err
+
+
+def write_text_atomic(path: PathLike, write: Callable[[IO[str]], None]) -> None:
+    """Write a text file through `write(handle)`, atomically."""
+    with atomic_open(path, "w", encoding="utf-8", newline="") as handle:
+        write(handle)
+
+
+def read_params_file(path: PathLike = "params.yaml") -> dict[str, Any]:
+    with open(path, encoding="utf-8") as handle:
+        data = yaml.safe_load(handle)
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: expected a mapping of params sections, got {type(data).__name__}")
+    return data
+
+
+def load_params(section: str, model: type[P], path: PathLike = "params.yaml") -> P:
+    """Validate one params section; unknown keys and bad values name the section and key."""
+    data = read_params_file(path)
+    if section not in data:
+        raise KeyError(f"{path}: params section '{section}' is missing")
+    try:
+        return model.model_validate(data[section])
+    except ValidationError as err:
+        first = err.errors()[0]
+        loc = ".".join(str(p) for p in first["loc"])
+        raise ValueError(f"{path}: params '{section}.{loc}': {first['msg']} "
+                         f"(got {first.get('input')!r})") from err

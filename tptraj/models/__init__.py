@@ -1,0 +1,1 @@
+"""Trajectory models behind one estimator protocol (see protocol.py)."""

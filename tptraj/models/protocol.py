@@ -1,0 +1,158 @@
+"""The estimator protocol every method implements, and the registry `evaluate` loops over.
+
+Contract (scikit-learn style, design.md §5):
+- `__init__(config)` stores hyperparameters only (a pydantic config); learned state lives in
+  attributes ending in `_`; using an unfitted model raises `NotFittedError`.
+- `fit(train, val, rng) -> self`: `train`/`val` are DemoSets, normally normalised
+  (`DemoSet.stats` set); the model keeps those stats.
+- `predict(scenes) -> trajectories`: a TrajectoryRow table with `index.n_steps` steps per
+  scene, in the units of its input (world scenes in, world mm out; normalised in, normalised
+  out). Normalisation happens here, outside the network, like LeRobot's pre/post processors.
+- `save(dir)` / `load(dir)`: JSON + safetensors/npz, never pickle.
+"""
+
+from __future__ import annotations
+
+import json
+from abc import ABC, abstractmethod
+from pathlib import Path
+from typing import Any, ClassVar, Self
+
+import numpy as np
+import pandas as pd
+from pydantic import BaseModel
+
+from tptraj import io
+from tptraj.data import DemoSet
+from tptraj.geometry import quat_normalise
+from tptraj.prep.normalise import NormStats
+
+
+class NotFittedError(RuntimeError):
+    """predict/save called before fit (or load)."""
+
+
+class TrajectoryModel(ABC):
+    """Base class: owns units handling, config persistence and the fitted check."""
+
+    name: ClassVar[str]
+    config_class: ClassVar[type[BaseModel]]
+
+    def __init__(self, config: BaseModel | None = None) -> None:
+        self.config = config if config is not None else self.config_class()
+        if not isinstance(self.config, self.config_class):
+            raise TypeError(f"{type(self).__name__}: config must be {self.config_class.__name__}, "
+                            f"got {type(self.config).__name__}")
+        self.stats_: NormStats | None = None
+        self.fitted_ = False
+
+    # --- public protocol -----------------------------------------------------------------
+
+    def fit(self, train: DemoSet, val: DemoSet | None, rng: np.random.Generator) -> Self:
+        if train.trajectories is None or len(train) == 0:
+            raise ValueError(f"{self.name}.fit: the training set has no demonstrations")
+        if train.stats is None:
+            raise ValueError(f"{self.name}.fit: expected a normalised training set "
+                             "(DemoSet.stats set); got world units")
+        self.stats_ = train.stats
+        val_n = None if val is None else val.to_normalised(train.stats)
+        self._fit(train, val_n, rng)
+        self.fitted_ = True
+        return self
+
+    def predict(self, scenes: DemoSet) -> pd.DataFrame:
+        self._check_fitted()
+        assert self.stats_ is not None
+        request = scenes.to_normalised(self.stats_).without_trajectories()
+        out = self._predict(request)
+        q = quat_normalise(out[["qx", "qy", "qz", "qw"]].to_numpy(np.float64))
+        out[["qx", "qy", "qz", "qw"]] = q
+        return out if scenes.stats is not None and scenes.stats == self.stats_ \
+            else self._to_units(out, scenes.stats)
+
+    def save(self, directory: str | Path) -> None:
+        self._check_fitted()
+        assert self.stats_ is not None
+        d = Path(directory)
+        d.mkdir(parents=True, exist_ok=True)
+        io.write_json({"model": self.name, "config": self.config.model_dump(mode="json")},
+                      d / "config.json")
+        io.write_json(self.stats_.to_json(), d / "stats.json")
+        self._save_state(d)
+
+    @classmethod
+    def load(cls, directory: str | Path) -> Self:
+        d = Path(directory)
+        meta = io.read_json(d / "config.json")
+        if meta.get("model") != cls.name:
+            raise ValueError(f"{d / 'config.json'}: model is {meta.get('model')!r}, "
+                             f"expected {cls.name!r}")
+        model = cls(cls.config_class.model_validate(meta["config"]))
+        model.stats_ = NormStats.from_json(io.read_json(d / "stats.json"))
+        model._load_state(d)
+        model.fitted_ = True
+        return model
+
+    # --- for subclasses ------------------------------------------------------------------
+
+    @abstractmethod
+    def _fit(self, train: DemoSet, val: DemoSet | None, rng: np.random.Generator) -> None:
+        """Learn from normalised demos."""
+
+    @abstractmethod
+    def _predict(self, request: DemoSet) -> pd.DataFrame:
+        """Normalised TrajectoryRow table for a normalised request (no trajectories)."""
+
+    @abstractmethod
+    def _save_state(self, directory: Path) -> None: ...
+
+    @abstractmethod
+    def _load_state(self, directory: Path) -> None: ...
+
+    # --- helpers -------------------------------------------------------------------------
+
+    def _check_fitted(self) -> None:
+        if not self.fitted_:
+            raise NotFittedError(f"{self.name}: call fit() (or load()) before predict()/save()")
+
+    def _to_units(self, normalised: pd.DataFrame, target: NormStats | None) -> pd.DataFrame:
+        assert self.stats_ is not None
+        world = self.stats_.inverse(normalised)
+        return world if target is None else target.forward(world)
+
+
+REGISTRY: dict[str, type[TrajectoryModel]] = {}
+
+
+def register(cls: type[TrajectoryModel]) -> type[TrajectoryModel]:
+    """Class decorator: make a model available to train@<name> and evaluate."""
+    if cls.name in REGISTRY and REGISTRY[cls.name] is not cls:
+        raise ValueError(f"register: model name {cls.name!r} is taken by {REGISTRY[cls.name]}")
+    REGISTRY[cls.name] = cls
+    return cls
+
+
+def get_model_class(name: str) -> type[TrajectoryModel]:
+    import tptraj.models.registry  # noqa: F401  (imports every model module once)
+
+    if name not in REGISTRY:
+        raise KeyError(f"model {name!r} is not registered; known: {sorted(REGISTRY)}")
+    return REGISTRY[name]
+
+
+def save_arrays(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    """Numeric state as .npz without pickle (object arrays refused)."""
+    for key, value in arrays.items():
+        if np.asarray(value).dtype == object:
+            raise TypeError(f"save_arrays: {key} is an object array (would need pickle)")
+    with io.atomic_path(path, ".npz") as tmp, open(tmp, "wb") as handle:
+        np.savez(handle, **arrays)
+
+
+def load_arrays(path: Path) -> dict[str, np.ndarray]:
+    with np.load(path, allow_pickle=False) as data:
+        return {k: data[k] for k in data.files}
+
+
+def dump_json(obj: Any) -> str:
+    return json.dumps(obj, sort_keys=True)

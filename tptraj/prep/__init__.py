@@ -1,0 +1,1 @@
+"""Preprocessing: outlier filter, DTW alignment, normalisation, augmentation (thesis §3.3)."""
