@@ -98,7 +98,7 @@ _ARROW_TYPES = {"str": pa.string(), "int": pa.int64(), "float": pa.float64(), "b
 
 
 def arrow_schema(model: type[ArtifactRow]) -> pa.Schema:
-    """The Arrow schema of an artifact, with the model's name, version and JSON schema as metadata."""
+    """The Arrow schema of an artifact; the model's name, version and JSON schema are metadata."""
     fields = [pa.field(s.name, _ARROW_TYPES[s.kind], nullable=False) for s in column_specs(model)]
     return pa.schema(fields, metadata=schema_metadata(model))
 
@@ -132,28 +132,44 @@ def _check_column(artifact: str, spec: ColumnSpec, series: pd.Series) -> None:
         if spec.min_length:
             short = series.str.len().to_numpy() < spec.min_length
             if short.any():
-                _fail(artifact, spec.name, np.flatnonzero(short), values,
-                      f"a string of length >= {spec.min_length}")
+                _fail(
+                    artifact,
+                    spec.name,
+                    np.flatnonzero(short),
+                    values,
+                    f"a string of length >= {spec.min_length}",
+                )
     elif spec.kind == "bool":
         if series.dtype != bool:
             ok = np.fromiter((isinstance(v, bool | np.bool_) for v in values), bool, len(values))
-            _fail(artifact, spec.name, np.flatnonzero(~ok) if not ok.all() else np.array([0]),
-                  values, "a boolean")
+            _fail(
+                artifact,
+                spec.name,
+                np.flatnonzero(~ok) if not ok.all() else np.array([0]),
+                values,
+                "a boolean",
+            )
         return
     elif spec.kind == "int":
         if not pd.api.types.is_integer_dtype(series.dtype) or pd.api.types.is_bool_dtype(
             series.dtype
         ):
-            bad = np.flatnonzero(pd.isna(series).to_numpy()) if series.isna().any() else [0]
-            _fail(artifact, spec.name, np.asarray(bad), values,
-                  f"an integer column (dtype {series.dtype})")
+            bad_rows = np.flatnonzero(pd.isna(series).to_numpy()) if series.isna().any() else [0]
+            _fail(
+                artifact,
+                spec.name,
+                np.asarray(bad_rows),
+                values,
+                f"an integer column (dtype {series.dtype})",
+            )
         values = values.astype(np.float64)
     else:
         if not pd.api.types.is_numeric_dtype(series.dtype) or pd.api.types.is_bool_dtype(
             series.dtype
         ):
-            _fail(artifact, spec.name, np.array([0]), values,
-                  f"a float column (dtype {series.dtype})")
+            _fail(
+                artifact, spec.name, np.array([0]), values, f"a float column (dtype {series.dtype})"
+            )
         values = values.astype(np.float64)
         if spec.finite:
             bad = ~np.isfinite(values)
@@ -163,8 +179,12 @@ def _check_column(artifact: str, spec: ColumnSpec, series: pd.Series) -> None:
         bad = ~np.isin(values, np.asarray(spec.allowed, dtype=object))
         if bad.any():
             _fail(artifact, spec.name, np.flatnonzero(bad), values, f"one of {list(spec.allowed)}")
-    checks = (("ge", np.less, ">="), ("gt", np.less_equal, ">"),
-              ("le", np.greater, "<="), ("lt", np.greater_equal, "<"))
+    checks = (
+        ("ge", np.less, ">="),
+        ("gt", np.less_equal, ">"),
+        ("le", np.greater, "<="),
+        ("lt", np.greater_equal, "<"),
+    )
     for key, violates, word in checks:
         bound = getattr(spec, key)
         if bound is not None:

@@ -5,7 +5,8 @@ tip pose per step, `index` one row per demo. Lengths are mm in world (tracker) c
 except in `data/normalised` and `data/augmented`, where positions are z-scored (see
 `tptraj.prep.normalise`). Quaternions are scalar-last (qx, qy, qz, qw).
 
-Position-only data (no orientation known) is declared, never encoded as NaN: `scenes.has_orientation`
+Position-only data (no orientation known) is declared, never encoded as NaN:
+`scenes.has_orientation`
 per object and `index.has_orientation` for the gripper. Where it is false the quaternion
 columns hold the identity and every consumer ignores them.
 """

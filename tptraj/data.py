@@ -38,20 +38,27 @@ class DemoSet:
             for demo in self.index["demo_id"]:
                 got = int(lengths.get(demo, 0))
                 if got != int(expected[demo]):
-                    raise ValueError(f"DemoSet: demo {demo!r}: index.n_steps = "
-                                     f"{int(expected[demo])}, trajectories have {got} rows")
+                    raise ValueError(
+                        f"DemoSet: demo {demo!r}: index.n_steps = "
+                        f"{int(expected[demo])}, trajectories have {got} rows"
+                    )
 
     # --- construction / persistence ------------------------------------------------------
 
     @classmethod
-    def read(cls, directory: str | Path, stats: NormStats | None = None,
-             with_trajectories: bool = True) -> DemoSet:
+    def read(
+        cls, directory: str | Path, stats: NormStats | None = None, with_trajectories: bool = True
+    ) -> DemoSet:
         d = Path(directory)
-        trajectories = io.read_table(d / "trajectories.parquet", TrajectoryRow) \
-            if with_trajectories else None
-        return cls(index=io.read_table(d / "index.parquet", IndexRow),
-                   scenes=io.read_table(d / "scenes.parquet", SceneRow),
-                   trajectories=trajectories, stats=stats)
+        trajectories = (
+            io.read_table(d / "trajectories.parquet", TrajectoryRow) if with_trajectories else None
+        )
+        return cls(
+            index=io.read_table(d / "index.parquet", IndexRow),
+            scenes=io.read_table(d / "scenes.parquet", SceneRow),
+            trajectories=trajectories,
+            stats=stats,
+        )
 
     def write(self, directory: str | Path) -> None:
         d = Path(directory)
@@ -99,15 +106,23 @@ class DemoSet:
     def to_world(self) -> DemoSet:
         if self.stats is None:
             return self
-        return replace(self, scenes=self.stats.inverse(self.scenes),
-                       trajectories=None if self.trajectories is None
-                       else self.stats.inverse(self.trajectories), stats=None)
+        return replace(
+            self,
+            scenes=self.stats.inverse(self.scenes),
+            trajectories=None
+            if self.trajectories is None
+            else self.stats.inverse(self.trajectories),
+            stats=None,
+        )
 
     def to_normalised(self, stats: NormStats) -> DemoSet:
         world = self.to_world()
-        return replace(world, scenes=stats.forward(world.scenes),
-                       trajectories=None if world.trajectories is None
-                       else stats.forward(world.trajectories), stats=stats)
+        return replace(
+            world,
+            scenes=stats.forward(world.scenes),
+            trajectories=None if world.trajectories is None else stats.forward(world.trajectories),
+            stats=stats,
+        )
 
     # --- arrays --------------------------------------------------------------------------
 

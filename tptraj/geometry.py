@@ -30,6 +30,7 @@ def axis_vector(axis: str) -> FloatArray:
 
 # --- quaternions ------------------------------------------------------------------------
 
+
 def quat_normalise(q: ArrayLike) -> FloatArray:
     """Unit quaternions. q: (..., 4)."""
     q = np.asarray(q, dtype=np.float64)
@@ -141,6 +142,26 @@ def quat_mean(q: ArrayLike, weights: ArrayLike | None = None) -> FloatArray:
     return quat_normalise(np.sum(w[:, None] * signs[:, None] * q, axis=0))
 
 
+def quat_mean_grouped(q: ArrayLike, groups: ArrayLike, n_groups: int) -> FloatArray:
+    """`quat_mean` of each group at once: q (K, 4), groups (K,) integer labels in
+    [0, n_groups), every label present. Each member is sign-aligned to its group's first
+    member (in order of appearance) before the normalised sum. Returns (n_groups, 4)."""
+    q = np.asarray(q, dtype=np.float64)
+    g = np.asarray(groups, dtype=np.int64)
+    if q.shape != (len(g), 4):
+        raise ValueError(f"quat_mean_grouped: expected q (K, 4) with K = {len(g)}, got {q.shape}")
+    counts = np.bincount(g, minlength=n_groups)
+    if len(counts) != n_groups or np.any(counts == 0):
+        raise ValueError(f"quat_mean_grouped: expected every label in [0, {n_groups}) present")
+    order = np.argsort(g, kind="stable")
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    first = q[order[starts]]
+    signs = np.where(np.einsum("ij,ij->i", q, first[g]) < 0, -1.0, 1.0)
+    total = np.zeros((n_groups, 4))
+    np.add.at(total, g, signs[:, None] * q)
+    return quat_normalise(total)
+
+
 def ndq(q_pred: ArrayLike, q_true: ArrayLike) -> FloatArray:
     """Norm of the difference of quaternions, min(‖q̂ − q‖, ‖q̂ + q‖) ∈ [0, √2]. (..., 4) -> (...)."""
     a = np.asarray(q_pred, dtype=np.float64)
@@ -162,17 +183,18 @@ def yaw_about(q: ArrayLike, up: ArrayLike) -> FloatArray:
     ref = ref - up * (ref @ up)
     ref /= np.linalg.norm(ref)
     other = np.cross(up, ref)
-    v = quat_rotate(q, np.broadcast_to(ref, np.shape(q)[:-1] + (3,)))
+    v = quat_rotate(q, np.broadcast_to(ref, (*np.shape(q)[:-1], 3)))
     return np.arctan2(v @ other, v @ ref)
 
 
 # --- rigid transforms -------------------------------------------------------------------
 
+
 def pose_to_matrix(p: ArrayLike, q: ArrayLike) -> FloatArray:
     """4x4 transforms (..., 4, 4) from positions (..., 3) and unit quaternions (..., 4)."""
     p = np.asarray(p, dtype=np.float64)
     rot = quat_to_matrix(q)
-    out = np.zeros(p.shape[:-1] + (4, 4))
+    out = np.zeros((*p.shape[:-1], 4, 4))
     out[..., :3, :3] = rot
     out[..., :3, 3] = p
     out[..., 3, 3] = 1.0
@@ -233,6 +255,7 @@ def paired_frame(origin: ArrayLike, toward: ArrayLike, up: ArrayLike) -> FloatAr
 
 # --- rigid fitting ----------------------------------------------------------------------
 
+
 class DegenerateMarkerSet(ValueError):
     """Too few or (nearly) collinear markers: the rotation is not determined."""
 
@@ -254,8 +277,12 @@ def collinearity_ratio(points: ArrayLike) -> float:
     return float(sv[1] / sv[0]) if sv[0] > 0 else 0.0
 
 
-def rigid_fit(template: ArrayLike, observed: ArrayLike, weights: ArrayLike | None = None,
-              min_ratio: float = 0.05) -> tuple[FloatArray, FloatArray, FloatArray]:
+def rigid_fit(
+    template: ArrayLike,
+    observed: ArrayLike,
+    weights: ArrayLike | None = None,
+    min_ratio: float = 0.05,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Rigid transform with observed ≈ R·template + t, fitted over corresponding markers.
 
     template, observed: (N, 3), N ≥ 3, non-collinear. Returns (q (4,), t (3,), residuals (N,)),
@@ -263,6 +290,11 @@ def rigid_fit(template: ArrayLike, observed: ArrayLike, weights: ArrayLike | Non
     """
     m = np.asarray(template, dtype=np.float64)
     p = np.asarray(observed, dtype=np.float64)
+    if m.shape != p.shape or m.ndim != 2 or m.shape[1] != 3:
+        raise ValueError(
+            f"rigid_fit: expected template and observed of one shape (N, 3), got {m.shape} "
+            f"and {p.shape}"
+        )
     n = len(m)
     ratio = collinearity_ratio(m)
     if n < 3 or ratio <= min_ratio:
@@ -280,3 +312,72 @@ def rigid_fit(template: ArrayLike, observed: ArrayLike, weights: ArrayLike | Non
     t = p_bar - rot.apply(m_bar)
     residuals = np.linalg.norm(rot.apply(m) + t - p, axis=1)
     return rot.as_quat(canonical=True), t, residuals
+
+
+# --- quaternion helpers for linear-Gaussian models (tptraj.models) --------------------------
+
+
+def quat_left_matrix(q: ArrayLike) -> FloatArray:
+    """Matrices L (..., 4, 4) with L(a) @ b == quat_multiply(a, b) for b (4,): the product
+    with a fixed left factor is linear (and orthogonal for unit a), so Gaussians over
+    quaternion components map through it exactly."""
+    q = np.asarray(q, dtype=np.float64)
+    x, y, z, w = np.moveaxis(q, -1, 0)
+    rows = [
+        [w, -z, y, x],
+        [z, w, -x, y],
+        [-y, x, w, z],
+        [-x, -y, -z, w],
+    ]
+    return np.stack([np.stack(r, axis=-1) for r in rows], axis=-2)
+
+
+def quat_align_sequences(q: ArrayLike, reference: ArrayLike) -> FloatArray:
+    """Flip whole sequences q (..., T, 4) so each agrees with `reference` (T, 4) on average
+    (Σ_t q_t·ref_t ≥ 0). Per-sequence, never per-step: sign continuity along each sequence is
+    kept (a trajectory that winds through 360° stays continuous)."""
+    q = np.asarray(q, dtype=np.float64)
+    dots = np.einsum("...ti,ti->...", q, np.asarray(reference, dtype=np.float64))
+    return q * np.where(dots < 0, -1.0, 1.0)[..., None, None]
+
+
+def rigid_fit_batch(template: ArrayLike, observed: ArrayLike, mask: ArrayLike,
+                    min_ratio: float = 0.05) -> tuple[FloatArray, FloatArray, FloatArray,
+                                                      np.ndarray]:
+    """`rigid_fit` over many marker sets at once (weighted Kabsch by batched SVD).
+
+    template: (M, 3) object-frame markers; observed: (N, M, 3); mask: (N, M) bool, the markers
+    visible in each set (masked entries of `observed` are ignored, NaN allowed).
+    Returns q (N, 4), t (N, 3), residuals (N, M) (NaN where masked) and ok (N,): False where
+    the visible template subset has < 3 markers or σ2/σ1 ≤ min_ratio (DegenerateMarkerSet);
+    q, t of such sets are the identity and zeros.
+    """
+    m = np.asarray(template, dtype=np.float64)
+    p = np.asarray(observed, dtype=np.float64)
+    w = np.asarray(mask, dtype=bool)
+    wf = w.astype(np.float64)
+    n_vis = wf.sum(axis=1)
+    safe_n = np.maximum(n_vis, 1.0)[:, None]
+    p0 = np.where(w[..., None], p, 0.0)
+    m_bar = wf @ m / safe_n  # (N, 3)
+    p_bar = np.einsum("nm,nmi->ni", wf, p0) / safe_n
+    mc = (m[None] - m_bar[:, None]) * wf[..., None]  # (N, M, 3), zero where masked
+    pc = (p0 - p_bar[:, None]) * wf[..., None]
+    sv = np.linalg.svd(mc, compute_uv=False)  # (N, 3)
+    ratio = np.where(sv[:, 0] > 0, sv[:, 1] / np.where(sv[:, 0] > 0, sv[:, 0], 1.0), 0.0)
+    ok = (n_vis >= 3) & (ratio > min_ratio)
+    H = np.einsum("nmi,nmj->nij", mc, pc)  # Σ m pᵀ
+    U, _, Vt = np.linalg.svd(H)
+    d = np.sign(np.linalg.det(np.swapaxes(Vt, -1, -2) @ np.swapaxes(U, -1, -2)))
+    d = np.where(d == 0, 1.0, d)
+    S = np.zeros((len(p), 3, 3))
+    S[:, 0, 0] = 1.0
+    S[:, 1, 1] = 1.0
+    S[:, 2, 2] = d  # reflection correction
+    rot = np.swapaxes(Vt, -1, -2) @ S @ np.swapaxes(U, -1, -2)
+    rot[~ok] = np.eye(3)
+    t = p_bar - np.einsum("nij,nj->ni", rot, m_bar)
+    t[~ok] = 0.0
+    fitted = np.einsum("nij,mj->nmi", rot, m) + t[:, None]
+    residuals = np.where(w, np.linalg.norm(fitted - p0, axis=-1), np.nan)
+    return matrix_to_quat(rot), t, residuals, ok

@@ -41,8 +41,9 @@ def atomic_path(path: PathLike, suffix: str = "") -> Iterator[Path]:
     """Yield a temporary path beside `path`; rename it onto `path` only if the block succeeds."""
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix + ".tmp",
-                                    dir=target.parent)
+    fd, tmp_name = tempfile.mkstemp(
+        prefix=f".{target.name}.", suffix=suffix + ".tmp", dir=target.parent
+    )
     os.close(fd)
     tmp = Path(tmp_name)
     try:
@@ -60,13 +61,15 @@ def atomic_open(path: PathLike, mode: str = "w", **kwargs: Any) -> Iterator[IO[A
         yield handle
 
 
-def write_table(df: pd.DataFrame, model: type[ArtifactRow], path: PathLike,
-                artifact: str | None = None) -> None:
+def write_table(
+    df: pd.DataFrame, model: type[ArtifactRow], path: PathLike, artifact: str | None = None
+) -> None:
     """Validate `df` against `model` and write it atomically as Parquet."""
     name = artifact or str(path)
     validate_frame(df, model, name)
-    table = pa.Table.from_pandas(coerce_frame(df, model), schema=arrow_schema(model),
-                                 preserve_index=False)
+    table = pa.Table.from_pandas(
+        coerce_frame(df, model), schema=arrow_schema(model), preserve_index=False
+    )
     with atomic_path(path, ".parquet") as tmp:
         pq.write_table(table, tmp)
 
@@ -87,14 +90,20 @@ def read_table(path: PathLike, model: type[ArtifactRow]) -> pd.DataFrame:
             f"expected {model.__name__} v{model.schema_version}"
         )
     expected = {s.name: s.kind for s in column_specs(model)}
-    arrow_kinds = {"str": (pa.string(), pa.large_string()), "int": (pa.int64(),),
-                   "float": (pa.float64(),), "bool": (pa.bool_(),)}
+    arrow_kinds = {
+        "str": (pa.string(), pa.large_string()),
+        "int": (pa.int64(),),
+        "float": (pa.float64(),),
+        "bool": (pa.bool_(),),
+    }
     for field in schema:
         if field.name not in expected:
             raise ContractError(f"{name}: unknown column '{field.name}'")
         if field.type not in arrow_kinds[expected[field.name]]:
-            raise ContractError(f"{name}: column '{field.name}' has Arrow type {field.type}, "
-                                f"expected {expected[field.name]}")
+            raise ContractError(
+                f"{name}: column '{field.name}' has Arrow type {field.type}, "
+                f"expected {expected[field.name]}"
+            )
     df = pq.read_table(path).to_pandas()
     for col, kind in expected.items():
         if kind == "str" and col in df.columns:
@@ -115,8 +124,9 @@ def read_json(path: PathLike) -> Any:
         try:
             return json.load(handle)
         except json.JSONDecodeError as err:
-            raise ValueError(f"{path}: line {err.lineno} column {err.colno}: invalid JSON "
-                             f"({err.msg})") from err
+            raise ValueError(
+                f"{path}: line {err.lineno} column {err.colno}: invalid JSON ({err.msg})"
+            ) from err
 
 
 def write_text_atomic(path: PathLike, write: Callable[[IO[str]], None]) -> None:
@@ -129,7 +139,9 @@ def read_params_file(path: PathLike = "params.yaml") -> dict[str, Any]:
     with open(path, encoding="utf-8") as handle:
         data = yaml.safe_load(handle)
     if not isinstance(data, dict):
-        raise ValueError(f"{path}: expected a mapping of params sections, got {type(data).__name__}")
+        raise ValueError(
+            f"{path}: expected a mapping of params sections, got {type(data).__name__}"
+        )
     return data
 
 
@@ -143,5 +155,6 @@ def load_params(section: str, model: type[P], path: PathLike = "params.yaml") ->
     except ValidationError as err:
         first = err.errors()[0]
         loc = ".".join(str(p) for p in first["loc"])
-        raise ValueError(f"{path}: params '{section}.{loc}': {first['msg']} "
-                         f"(got {first.get('input')!r})") from err
+        raise ValueError(
+            f"{path}: params '{section}.{loc}': {first['msg']} (got {first.get('input')!r})"
+        ) from err

@@ -12,8 +12,13 @@ def matrix_node(array: np.ndarray) -> dict[str, Any]:
     """`{"type_id": "opencv-matrix", "rows", "cols", "dt": "d", "data"}` for a 1-D or 2-D array
     (1-D arrays become one row; pass translation vectors as (3, 1))."""
     a = np.atleast_2d(np.asarray(array, dtype=np.float64))
-    return {"type_id": "opencv-matrix", "rows": int(a.shape[0]), "cols": int(a.shape[1]),
-            "dt": "d", "data": [float(v) for v in a.ravel()]}
+    return {
+        "type_id": "opencv-matrix",
+        "rows": int(a.shape[0]),
+        "cols": int(a.shape[1]),
+        "dt": "d",
+        "data": [float(v) for v in a.ravel()],
+    }
 
 
 def parse_matrix_node(node: Any, name: str, source: str) -> np.ndarray:

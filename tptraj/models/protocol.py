@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import json
 from abc import ABC, abstractmethod
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar, Self
 
@@ -32,30 +34,61 @@ class NotFittedError(RuntimeError):
     """predict/save called before fit (or load)."""
 
 
+@dataclass(frozen=True)
+class FitContext:
+    """Optional services of a training run; models that train in one shot ignore them.
+
+    run_dir: where an iterative model keeps checkpoints; rerunning `fit` with the same
+        run_dir, config, data and seed resumes from the last checkpoint.
+    live: a `dvclive.Live` for per-epoch metrics (the caller owns it and ends it).
+    progress: draw a progress bar on stderr.
+    on_epoch_end: called with the finished epoch number (1-based) after its checkpoint.
+    """
+
+    run_dir: Path | None = None
+    live: Any | None = None
+    progress: bool = False
+    on_epoch_end: Callable[[int], None] | None = None
+
+
 class TrajectoryModel(ABC):
     """Base class: owns units handling, config persistence and the fitted check."""
 
     name: ClassVar[str]
     config_class: ClassVar[type[BaseModel]]
+    # train@<name> fits on data/augmented instead of the normalised train split
+    trains_on_augmented: ClassVar[bool] = False
 
     def __init__(self, config: BaseModel | None = None) -> None:
         self.config = config if config is not None else self.config_class()
         if not isinstance(self.config, self.config_class):
-            raise TypeError(f"{type(self).__name__}: config must be {self.config_class.__name__}, "
-                            f"got {type(self.config).__name__}")
+            raise TypeError(
+                f"{type(self).__name__}: config must be {self.config_class.__name__}, "
+                f"got {type(self.config).__name__}"
+            )
         self.stats_: NormStats | None = None
         self.fitted_ = False
+        self.fit_context: FitContext = FitContext()
 
     # --- public protocol -----------------------------------------------------------------
 
-    def fit(self, train: DemoSet, val: DemoSet | None, rng: np.random.Generator) -> Self:
+    def fit(
+        self,
+        train: DemoSet,
+        val: DemoSet | None,
+        rng: np.random.Generator,
+        context: FitContext | None = None,
+    ) -> Self:
         if train.trajectories is None or len(train) == 0:
             raise ValueError(f"{self.name}.fit: the training set has no demonstrations")
         if train.stats is None:
-            raise ValueError(f"{self.name}.fit: expected a normalised training set "
-                             "(DemoSet.stats set); got world units")
+            raise ValueError(
+                f"{self.name}.fit: expected a normalised training set "
+                "(DemoSet.stats set); got world units"
+            )
         self.stats_ = train.stats
         val_n = None if val is None else val.to_normalised(train.stats)
+        self.fit_context = context if context is not None else FitContext()
         self._fit(train, val_n, rng)
         self.fitted_ = True
         return self
@@ -67,16 +100,20 @@ class TrajectoryModel(ABC):
         out = self._predict(request)
         q = quat_normalise(out[["qx", "qy", "qz", "qw"]].to_numpy(np.float64))
         out[["qx", "qy", "qz", "qw"]] = q
-        return out if scenes.stats is not None and scenes.stats == self.stats_ \
+        return (
+            out
+            if scenes.stats is not None and scenes.stats == self.stats_
             else self._to_units(out, scenes.stats)
+        )
 
     def save(self, directory: str | Path) -> None:
         self._check_fitted()
         assert self.stats_ is not None
         d = Path(directory)
         d.mkdir(parents=True, exist_ok=True)
-        io.write_json({"model": self.name, "config": self.config.model_dump(mode="json")},
-                      d / "config.json")
+        io.write_json(
+            {"model": self.name, "config": self.config.model_dump(mode="json")}, d / "config.json"
+        )
         io.write_json(self.stats_.to_json(), d / "stats.json")
         self._save_state(d)
 
@@ -85,8 +122,9 @@ class TrajectoryModel(ABC):
         d = Path(directory)
         meta = io.read_json(d / "config.json")
         if meta.get("model") != cls.name:
-            raise ValueError(f"{d / 'config.json'}: model is {meta.get('model')!r}, "
-                             f"expected {cls.name!r}")
+            raise ValueError(
+                f"{d / 'config.json'}: model is {meta.get('model')!r}, expected {cls.name!r}"
+            )
         model = cls(cls.config_class.model_validate(meta["config"]))
         model.stats_ = NormStats.from_json(io.read_json(d / "stats.json"))
         model._load_state(d)
@@ -146,7 +184,7 @@ def save_arrays(path: Path, arrays: dict[str, np.ndarray]) -> None:
         if np.asarray(value).dtype == object:
             raise TypeError(f"save_arrays: {key} is an object array (would need pickle)")
     with io.atomic_path(path, ".npz") as tmp, open(tmp, "wb") as handle:
-        np.savez(handle, **arrays)
+        np.savez(handle, **arrays)  # type: ignore[arg-type]
 
 
 def load_arrays(path: Path) -> dict[str, np.ndarray]:
