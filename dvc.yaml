@@ -1,10 +1,187 @@
 stages:
-  # @simulate
-  # @triangulate
-  # @fit_poses
-  # @filter
-  # @align
-  # @normalise
-  # @augment
-  # @train
-  # @evaluate
+  simulate:
+    cmd: python -m stages.simulate
+    deps:
+      - stages/simulate.py
+      - tptraj/sim
+      - tptraj/geometry.py
+      - tptraj/io.py
+      - tptraj/opencv_json.py
+      - schemas/truth.py
+      - schemas/params/simulate.py
+    params:
+      - simulate
+      - scene.up_axis
+    outs:
+      - ${paths.raw}
+      - ${paths.truth}
+    plots:
+      - ${paths.reports}/simulate.png:
+          cache: false
+    metrics:
+      - ${paths.reports}/simulate.json:
+          cache: false
+  triangulate:
+    cmd: python -m stages.triangulate
+    deps:
+      - stages/triangulate.py
+      - tptraj/perception
+      - tptraj/opencv_json.py
+      - schemas/markers.py
+      - ${paths.raw}
+    params:
+      - triangulate
+    outs:
+      - ${paths.markers}
+    metrics:
+      - ${paths.reports}/triangulate.json:
+          cache: false
+  fit_poses:
+    cmd: python -m stages.fit_poses
+    deps:
+      - stages/fit_poses.py
+      - tptraj/perception
+      - tptraj/geometry.py
+      - schemas/demos.py
+      - ${paths.markers}
+      - ${paths.raw}
+    params:
+      - fit_poses
+    outs:
+      - ${paths.demos}
+    metrics:
+      - ${paths.reports}/perception.json:
+          cache: false
+  filter:
+    cmd: python -m stages.filter
+    deps:
+      - stages/filter.py
+      - tptraj/prep/outliers.py
+      - tptraj/data.py
+      - schemas/demos.py
+      - schemas/params/prep.py
+      - schemas/prep_reports.py
+      - ${paths.demos}
+      # perception's flagged demos; the filter treats a missing file as "none flagged"
+      - ${paths.reports}/perception.json
+    params:
+      - filter
+    outs:
+      - ${paths.filtered}
+    metrics:
+      - ${paths.reports}/filter.json:
+          cache: false
+  align:
+    cmd: python -m stages.align
+    deps:
+      - stages/align.py
+      - tptraj/prep/align.py
+      - tptraj/prep/dtw.py
+      - tptraj/geometry.py
+      - tptraj/data.py
+      - schemas/params/prep.py
+      - schemas/prep_reports.py
+      - ${paths.filtered}
+    params:
+      - align
+    outs:
+      - ${paths.aligned}
+    metrics:
+      - ${paths.reports}/align.json:
+          cache: false
+  normalise:
+    cmd: python -m stages.normalise
+    deps:
+      - stages/normalise.py
+      - tptraj/prep/normalise.py
+      - tptraj/data.py
+      - schemas/params/prep.py
+      - schemas/prep_reports.py
+      - ${paths.aligned}
+    params:
+      - normalise
+    outs:
+      - ${paths.normalised}
+  augment:
+    cmd: python -m stages.augment
+    deps:
+      - stages/augment.py
+      - tptraj/prep/augment.py
+      - tptraj/geometry.py
+      - tptraj/data.py
+      - schemas/params/prep.py
+      - schemas/prep_reports.py
+      - ${paths.normalised}
+    params:
+      - augment
+      - scene.up_axis
+    outs:
+      - ${paths.augmented}
+  train:
+    # train@<model> for every entry of params `models`; a model refits when its own entry,
+    # `train`, the code or the data change. Every model writes all three outputs: the fitted
+    # model, its checkpoint dir (persist: an interrupted run resumes; run.json for all) and
+    # its DVCLive dir (per-epoch curves of iterative models, the fit time of one-shot ones).
+    foreach: ${models}
+    do:
+      cmd: python -m stages.train ${key}
+      deps:
+        - stages/train.py
+        - tptraj/models
+        - tptraj/data.py
+        - tptraj/geometry.py
+        - tptraj/prep/normalise.py
+        - schemas
+        - ${paths.normalised}
+        - ${paths.augmented}
+      params:
+        - train
+        - models.${key}
+      outs:
+        - ${paths.models}/${key}
+        - ${paths.models}/checkpoints/${key}:
+            persist: true
+      metrics:
+        - ${paths.dvclive}/${key}/metrics.json:
+            cache: false
+      plots:
+        # one curve per file: train_loss, val_ade_mm, val_ndq, lr (fit_s for one-shot models)
+        - ${paths.dvclive}/${key}/plots/metrics:
+            x: step
+            cache: false
+  evaluate:
+    # every model of params `models` predicts every test scene (the normalised test split is
+    # the request); scored against the DTW-aligned world-unit trajectories
+    cmd: python -m stages.evaluate
+    deps:
+      - stages/evaluate.py
+      - tptraj/metrics.py
+      - tptraj/plots.py
+      - tptraj/models
+      - tptraj/data.py
+      - tptraj/geometry.py
+      - schemas
+      - ${paths.models}
+      - ${paths.normalised}
+      - ${paths.aligned}
+    params:
+      - evaluate
+      - models
+    outs:
+      - ${paths.eval}/predictions.parquet
+      - ${paths.eval}/plots:
+          cache: false
+    metrics:
+      - ${paths.eval}/metrics.json:
+          cache: false
+    plots:
+      - ${paths.eval}/ade.csv:
+          cache: false
+          template: bar_horizontal
+          x: ade_mm
+          y: label
+
+# `dvc plots show/diff`: the per-model ADE bars come from evaluate's ade.csv (stage plots);
+# the PNG figures (predictions vs truth, gripper-object correlation, ADE bars) as images
+plots:
+  - ${paths.eval}/plots/

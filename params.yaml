@@ -15,3 +15,119 @@ paths:
 
 scene:
   up_axis: y
+
+# Hyperparameters per model; `train@<model>` (dvc.yaml foreach) refits only the model whose entry changed.
+models:
+  tp_transformer: {preset: default}  # schemas/params/transformer.py; preset thesis = §3.4.4
+  tpgmm: {}
+  kmp: {}
+  tppromp: {}
+  mean: {}
+  ridge: {}
+  frame_mean: {}
+
+# Invalid-demo filter (thesis §3.3.1) + split assignment; schemas/params/prep.py FilterParams.
+filter:
+  criterion: euclidean
+  n_sigma: 3.0
+  leave_one_out: true
+  min_demos: 5
+  min_sigma_mm: 1.0
+  min_steps: 10
+  split: {train: 30, val: 5, test: 5}
+  seed: 0
+
+# DTW alignment (thesis §3.3.2): Sakoe-Chiba symmetric P=1 on gripper speed.
+align:
+  method: dtw
+  on_ratio: drop
+  reference_from: train
+  speed: per_duration
+
+# Isotropic z-score fitted on the train split (thesis §3.3.4).
+normalise:
+  fit_on: trajectories
+
+# Rotation augmentation about scene.up_axis (thesis §3.3.3), train split only.
+augment:
+  method: rotation
+  copies: 10
+  angle_min_deg: 0.0
+  angle_max_deg: 360.0
+  seed: 0
+
+# Pose-level import (not in the default DAG; `python -m stages.import_poses`): a dataset whose
+# object poses are known -> data/demos. Format: benchmarks/assembly/README.md; schemas/params/importer.py.
+import_poses:
+  format: pose_level
+  source: data/poses
+  name: poses
+  rate_hz: 12.5
+  length_unit: mm
+  gripper_orientation: true
+  object_orientation: true
+  task: null
+  assembly:
+    manifest: n15_v3t3
+    seed: 9871
+    drop_objects: [action_1/bin1]
+    position_only_types: []
+    pad_to_upstream_length: true
+
+# train@<model> (stages/train.py; schemas/params/train.py). Model hyperparameters: `models`.
+train:
+  seed: 0
+  threads: 2
+  progress: true
+
+# DLC 2D → 3D markers (formats.md §3 method A); schemas/params/perception.py TriangulateParams.
+triangulate:
+  pcutoff: 0.6
+  max_epipolar_px: 12.0
+  max_reproj_px: 10.0
+  min_depth_mm: 300.0
+  max_depth_mm: 3000.0
+  allow_truncate: false
+
+# Template fitting, initial object poses, gripper gaps; schemas/params/perception.py FitPosesParams.
+fit_poses:
+  rate_hz: 12.5
+  min_collinearity_ratio: 0.05
+  loo_rms_drop: 0.5
+  loo_min_rms_mm: 1.0
+  max_fit_rms_mm: 30.0
+  reach_mm: 150.0
+  min_frames: 3
+  outlier_mad: 3.0
+  max_gap_frames: 12
+  gap_position: cubic
+
+evaluate:
+  n_plot_demos: 3
+  seed: 0
+  dpi: 90
+
+# The synthetic lab (tptraj/sim; schemas/params/simulate.py): 3 tasks x demos_per_task demos
+# in the real file formats (data/raw) + ground truth (data/truth). Noise per formats.md §7.
+simulate:
+  seed: 20260113
+  demos_per_task: 40
+  tasks: [pick_place, pour, shoot]
+  fps: 12.5
+  duration_ratio: 1.6
+  segment_jitter: 0.15
+  duration_scale: 1.0
+  tremor_mm: 0.5
+  tremor_deg: 0.2
+  start_jitter_mm: 35.0
+  fault_fraction: 0.1
+  fault_kinds: [glitch, wrong_start]
+  fault_offset_sigmas: 10.0
+  session_start_unix: 1737000000
+  camera: {focal_px: 1400.0, image_width: 1920, image_height: 1080, baseline_mm: 120.0,
+           height_mm: 950.0, tilt_deg: 8.0, k1: -0.04, k2: 0.01}
+  dlc: {pixel_noise_px: 2.0, noise_rho: 0.6, occlusion_enter: 0.004, occlusion_enter_near: 0.03,
+        occlusion_mean_run: 17.0, near_gripper_mm: 110.0, outlier_fraction: 0.03,
+        placeholder_fraction: 0.1, nan_likelihood_one_fraction: 0.05, lowconf_fraction: 0.15}
+  ndi: {position_noise_mm: 0.15, orientation_noise_deg: 0.04, missing_enter: 0.004,
+        missing_mean_run: 4.0, sensor_hz: 60.0}

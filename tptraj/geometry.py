@@ -363,7 +363,10 @@ def rigid_fit_batch(template: ArrayLike, observed: ArrayLike, mask: ArrayLike,
     p_bar = np.einsum("nm,nmi->ni", wf, p0) / safe_n
     mc = (m[None] - m_bar[:, None]) * wf[..., None]  # (N, M, 3), zero where masked
     pc = (p0 - p_bar[:, None]) * wf[..., None]
-    sv = np.linalg.svd(mc, compute_uv=False)  # (N, 3)
+    # singular values of the centred visible subset = √ eigenvalues of its 3x3 scatter matrix
+    # (a batched symmetric eigensolve is several times cheaper than an (N, M, 3) SVD)
+    ev = np.clip(np.linalg.eigvalsh(np.einsum("nmi,nmj->nij", mc, mc)), 0.0, None)
+    sv = np.sqrt(ev[:, ::-1])  # (N, 3), descending
     ratio = np.where(sv[:, 0] > 0, sv[:, 1] / np.where(sv[:, 0] > 0, sv[:, 0], 1.0), 0.0)
     ok = (n_vis >= 3) & (ratio > min_ratio)
     H = np.einsum("nmi,nmj->nij", mc, pc)  # Σ m pᵀ

@@ -89,7 +89,10 @@ class TrajectoryModel(ABC):
         self.stats_ = train.stats
         val_n = None if val is None else val.to_normalised(train.stats)
         self.fit_context = context if context is not None else FitContext()
-        self._fit(train, val_n, rng)
+        try:
+            self._fit(train, val_n, rng)
+        finally:  # the context (a live logger, a callback) belongs to this call only
+            self.fit_context = FitContext()
         self.fitted_ = True
         return self
 

@@ -1,0 +1,97 @@
+# Assembly benchmark (issue 7): run with `dvc repro benchmarks/assembly/dvc.yaml` from the
+# project root. Every section except `benchmark` is an ordinary stage section; seed_params.py
+# copies them into runs/<seed>/params.yaml (seed + manifest filled into import_poses.assembly),
+# and each per-seed stage runs in runs/<seed>/ (DVC wdir), so `paths` is relative to that folder.
+benchmark:
+  manifest: n15_v3t3
+  seeds: [9871, 9872, 9873, 9874, 9875]
+  # must list exactly the entries of section `models` (evaluate scores every entry)
+  models: [mean, ridge, frame_mean, tpgmm, kmp, tppromp, tp_transformer]
+  runs: runs
+  results_json: results.json
+  results_md: RESULTS.md
+
+paths:
+  raw: data/raw
+  truth: data/truth
+  markers: data/markers.parquet
+  demos: data/demos
+  filtered: data/filtered
+  aligned: data/aligned
+  normalised: data/normalised
+  augmented: data/augmented
+  models: models
+  dvclive: dvclive
+  eval: eval
+  reports: reports
+
+# robot base frame: z points up (objects on the table at z ≈ 20 mm, home pose at z ≈ 293 mm)
+scene:
+  up_axis: z
+
+import_poses:
+  format: assembly
+  # relative to the project root (not to this folder)
+  source: ../shared/data/assembly
+  name: assembly
+  rate_hz: 12.5
+  length_unit: mm
+  gripper_orientation: true
+  object_orientation: true
+  task: null
+  assembly:
+    manifest: n15_v3t3  # overwritten per run by benchmark.manifest
+    seed: 9871          # overwritten per run by each of benchmark.seeds
+    drop_objects: [action_1/bin1]
+    position_only_types: []
+    pad_to_upstream_length: true
+
+# The manifest fixes the demos and their split (upstream already removed its bad demos):
+# min_demos above any task's demo count switches the start/end outlier passes off, so no
+# manifest demo is dropped; the split weights are unused because every split is assigned.
+filter:
+  criterion: per_axis
+  n_sigma: 3.0
+  min_demos: 1000
+  min_sigma_mm: 1.0
+  min_steps: 10
+  split: {train: 15, val: 3, test: 3}
+  seed: 0
+
+# The data is phase-aligned with equal lengths per task (after padding) and repeated time
+# stamps: DTW is not a no-op on it (and its speed cost is undefined at dt = 0), so it is off.
+align:
+  method: none
+  on_ratio: drop
+  reference_from: train
+
+normalise:
+  fit_on: trajectories
+
+# ±30° about the vertical (the prototype found ±30° and 0-360° within noise on validation;
+# the layout is anisotropic: a fixed jig and home pose)
+augment:
+  method: rotation
+  copies: 10
+  angle_min_deg: -30.0
+  angle_max_deg: 30.0
+  seed: 0
+
+train:
+  seed: 0
+  threads: 2
+  progress: false
+
+evaluate:
+  n_plot_demos: 3
+  seed: 0
+  dpi: 90
+
+models:
+  tp_transformer: {preset: default}
+  tpgmm: {up_axis: z}
+  kmp: {up_axis: z}
+  tppromp: {up_axis: z}
+  mean: {}
+  ridge: {}
+  frame_mean: {up_axis: z}

@@ -1,0 +1,192 @@
+"""TP-Transformer speed benchmark: the `thesis` preset against the CPU `default`.
+
+    python -m benchmarks.transformer [--normalised DIR --augmented DIR]
+                                     [--budget-default 300 --budget-thesis 1800] [--quick]
+
+(from the repository root: the synthetic fallback imports tests/test_transformer.py)
+
+For each preset: seconds per epoch, the validation-ADE-vs-wall-time curve within its
+budget (both curves saved as one PNG), the time the default needs to reach the thesis
+preset's best validation ADE, and inference latency (one trajectory end to end through
+`predict`, the network alone, and batched trajectories per second). The goal (issue 5):
+within 5 min the default reaches a val ADE at least as good as the thesis preset in 30 min.
+
+Data: the pipeline's `data/augmented` (train) and `data/normalised` (val, stats) when they
+exist; otherwise the synthetic two-task set of tests/test_transformer.py at the thesis's
+scale (90 train demos, 120 and 150 steps). Results go to reports/benchmark_transformer.*.
+
+Measured 2026-12-13, synthetic set above, 2 CPU cores shared with other jobs (load ≈ 4),
+torch 2.13, budgets shortened to 60 s (default) vs 360 s (thesis), same 6x ratio:
+
+| preset  | params  | s/epoch | epochs | best val ADE mm | 1-traj ms (predict/net) | traj/s |
+|---------|---------|---------|--------|-----------------|-------------------------|--------|
+| default | 235,079 | 1.62    | 37     | 18.5            | 7.4 / 1.6               | 244    |
+| thesis  | 838,695 | 8.32    | 44     | 82.3            | 23.5 / 8.1              | 46     |
+
+The default passed the thesis preset's best (82.3 mm) after 31 s: mini-batches of 15 give
+6 updates per epoch at 1/5 of the thesis epoch's cost (its 2048-wide feed-forward dominates).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import torch
+
+from schemas.params.transformer import TransformerParams
+from tptraj import io
+from tptraj.data import DemoSet
+from tptraj.models.transformer import TPTransformer, count_parameters
+from tptraj.models.transformer.policy import encode
+from tptraj.prep.normalise import NormStats, fit_stats
+
+
+def load_data(args: argparse.Namespace) -> tuple[DemoSet, DemoSet, str]:
+    norm, aug = Path(args.normalised), Path(args.augmented)
+    if (norm / "stats.json").exists():
+        stats = NormStats.from_json(io.read_json(norm / "stats.json"))
+        normalised = DemoSet.read(norm, stats)
+        train = DemoSet.read(aug, stats).split("train") if (aug / "index.parquet").exists() \
+            else normalised.split("train")
+        return train, normalised.split("val"), f"{aug} + {norm}"
+    from tests.test_transformer import synthetic_demos
+
+    rng = np.random.default_rng(0)
+    per_task, lengths = (10, {"pick": 60, "stack": 75}) if args.quick else \
+        (45, {"pick": 120, "stack": 150})
+    train_w = synthetic_demos(per_task, rng, "train", prefix="t", lengths=lengths)
+    val_w = synthetic_demos(max(3, per_task // 5), rng, "val", prefix="v", lengths=lengths)
+    assert train_w.trajectories is not None
+    stats = fit_stats(train_w.trajectories)
+    return train_w.to_normalised(stats), val_w.to_normalised(stats), \
+        f"synthetic ({len(train_w)} train demos, steps {lengths})"
+
+
+def train_preset(preset: str, budget_s: float, train: DemoSet, val: DemoSet,
+                 seed: int) -> tuple[TPTransformer, list[dict[str, float | None]]]:
+    # the budget decides when to stop; patience is lifted so early stopping does not
+    params = TransformerParams(preset=preset, time_budget_s=budget_s)  # type: ignore[arg-type]
+    params = params.model_copy(update={"patience": params.max_epochs})
+    model = TPTransformer(params).fit(train, val, np.random.default_rng(seed))
+    return model, model.history_
+
+
+def latency(model: TPTransformer, val: DemoSet, n_batch: int) -> dict[str, float]:
+    world = val.to_world().without_trajectories()
+    one = world.select(world.demo_ids[:1])
+    for _ in range(3):
+        model.predict(one)
+    times = []
+    for _ in range(30):
+        t0 = time.perf_counter()
+        model.predict(one)
+        times.append(time.perf_counter() - t0)
+    b = encode(one.to_normalised(model.stats_), model.vocab_)  # type: ignore[arg-type]
+    net_times = []
+    with torch.inference_mode():
+        for _ in range(30):
+            t0 = time.perf_counter()
+            model.net_(b.objects, b.object_mask, b.queries, b.step_mask)
+            net_times.append(time.perf_counter() - t0)
+    # a large request: the validation scenes repeated under new ids
+    reps = int(np.ceil(n_batch / len(world)))
+    index = pd.concat([world.index.assign(demo_id=world.index["demo_id"] + f"_{r}")
+                       for r in range(reps)], ignore_index=True).iloc[:n_batch]
+    scenes = pd.concat([world.scenes.assign(demo_id=world.scenes["demo_id"] + f"_{r}")
+                        for r in range(reps)], ignore_index=True)
+    scenes = scenes[scenes["demo_id"].isin(set(index["demo_id"]))]
+    big = DemoSet(index, scenes)
+    t0 = time.perf_counter()
+    model.predict(big)
+    batched = time.perf_counter() - t0
+    return {"single_predict_ms": 1e3 * float(np.median(times)),
+            "single_network_ms": 1e3 * float(np.median(net_times)),
+            "batched_traj_per_s": n_batch / batched, "batched_n": n_batch}
+
+
+def first_time_below(history: list[dict[str, float | None]], target: float) -> float | None:
+    for h in history:
+        if h["val_ade_mm"] is not None and h["val_ade_mm"] <= target:
+            return h["time_s"]
+    return None
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--normalised", default="data/normalised")
+    ap.add_argument("--augmented", default="data/augmented")
+    ap.add_argument("--budget-default", type=float, default=300.0)
+    ap.add_argument("--budget-thesis", type=float, default=1800.0)
+    ap.add_argument("--quick", action="store_true", help="30 s / 60 s budgets, a small set")
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", default="reports/benchmark_transformer")
+    args = ap.parse_args()
+    if args.quick:
+        args.budget_default, args.budget_thesis = 30.0, 60.0
+    torch.set_num_threads(args.threads)
+    train, val, source = load_data(args)
+    print(f"data: {source}; {len(train)} train / {len(val)} val demos; "
+          f"{args.threads} threads")
+
+    results: dict[str, dict[str, object]] = {}
+    curves = {}
+    for preset, budget in (("default", args.budget_default), ("thesis", args.budget_thesis)):
+        model, hist = train_preset(preset, budget, train, val, args.seed)
+        ades = [h["val_ade_mm"] for h in hist if h["val_ade_mm"] is not None]
+        lat = latency(model, val, 500 if args.quick else 5000)
+        results[preset] = {"budget_s": budget, "epochs": len(hist),
+                           "s_per_epoch": float(hist[-1]["time_s"] or 0) / len(hist),
+                           "best_val_ade_mm": min(ades), "final_val_ade_mm": ades[-1],
+                           "parameters": count_parameters(model.net_), **lat}
+        curves[preset] = hist
+        print(f"{preset:8s} {results[preset]}")
+
+    target = float(results["thesis"]["best_val_ade_mm"])  # type: ignore[arg-type]
+    reach = first_time_below(curves["default"], target)
+    ratio = float(results["thesis"]["s_per_epoch"]) / float(  # type: ignore[arg-type]
+        results["default"]["s_per_epoch"])  # type: ignore[arg-type]
+    verdict = float(results["default"]["best_val_ade_mm"]) <= target  # type: ignore[arg-type]
+    summary = {"data": source, "threads": args.threads, "presets": results,
+               "target_val_ade_mm": target, "default_time_to_target_s": reach,
+               "thesis_over_default_s_per_epoch": ratio, "goal_met": verdict}
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    io.write_json(summary, out.with_suffix(".json"))
+    plot(curves, target, out.with_suffix(".png"))
+    print(json.dumps({k: v for k, v in summary.items() if k != "presets"}, indent=1))
+    print("\n| preset | budget s | epochs | s/epoch | best val ADE mm | 1-traj predict ms | "
+          "network ms | batched traj/s |\n|---|---|---|---|---|---|---|---|")
+    for preset, r in results.items():
+        print(f"| {preset} | {r['budget_s']:.0f} | {r['epochs']} | {r['s_per_epoch']:.3f} | "
+              f"{r['best_val_ade_mm']:.2f} | {r['single_predict_ms']:.2f} | "
+              f"{r['single_network_ms']:.2f} | {r['batched_traj_per_s']:.0f} |")
+
+
+def plot(curves: dict[str, list[dict[str, float | None]]], target: float, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for preset, hist in curves.items():
+        t = [float(h["time_s"] or 0) for h in hist if h["val_ade_mm"] is not None]
+        v = [float(h["val_ade_mm"] or 0) for h in hist if h["val_ade_mm"] is not None]
+        ax.plot(t, v, label=preset)
+    ax.axhline(target, color="grey", ls="--", lw=0.8, label="thesis preset's best")
+    ax.set(xlabel="wall time (s)", ylabel="validation ADE (mm)", yscale="log",
+           title="TP-Transformer: thesis preset vs CPU default")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,95 @@
+"""Hyperparameters of the TP-Transformer (`models.tp_transformer` in params.yaml).
+
+Two presets fill every field that is not given explicitly:
+
+- `thesis`: thesis §3.4.4 exactly — d_model 32, 8 heads, 3 encoder + 3 decoder layers,
+  feed-forward 2048, dropout 0.2, Adam at a constant lr 1e-3, full batch (the thesis trained
+  20,000 epochs and converged near 2,500; early stopping with a long patience is ours).
+- `default`: the CPU configuration chosen by measurement (benchmarks/transformer.py):
+  fewer, wider heads, two layers each side, feed-forward 256, mini-batches of 15,
+  lr 2e-3 with a linear warm-up and a cosine decay.
+
+Explicit keys override the preset (`{preset: thesis, max_epochs: 3000}`); the saved model
+config lists every value, so a model never depends on preset defaults changing later.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import Field, model_validator
+
+from schemas.params.base import ParamsSection
+
+Preset = Literal["thesis", "default"]
+
+PRESETS: dict[str, dict[str, Any]] = {
+    "thesis": {
+        "d_model": 32, "n_heads": 8, "n_encoder_layers": 3, "n_decoder_layers": 3,
+        "d_ff": 2048, "dropout": 0.2, "causal": False,
+        "lr": 1e-3, "lr_schedule": "constant", "warmup_epochs": 0, "min_lr_ratio": 1.0,
+        "weight_decay": 0.0, "grad_clip": None, "batch_size": None,
+        "max_epochs": 20000, "patience": 1000, "checkpoint_every": 10,
+    },
+    "default": {
+        "d_model": 64, "n_heads": 4, "n_encoder_layers": 2, "n_decoder_layers": 2,
+        "d_ff": 256, "dropout": 0.1, "causal": False,
+        "lr": 2e-3, "lr_schedule": "cosine", "warmup_epochs": 10, "min_lr_ratio": 0.05,
+        "weight_decay": 0.0, "grad_clip": 1.0, "batch_size": 15,
+        "max_epochs": 400, "patience": 100, "checkpoint_every": 10,
+    },
+}
+
+
+_D = PRESETS["default"]  # field defaults = the default preset (the validator fills presets)
+
+
+class TransformerParams(ParamsSection):
+    """Architecture (thesis §3.4) and training loop of one TP-Transformer."""
+
+    preset: Preset = "default"
+    # --- architecture ---
+    d_model: int = Field(default=int(_D["d_model"]), ge=2)
+    n_heads: int = Field(default=int(_D["n_heads"]), ge=1)
+    n_encoder_layers: int = Field(default=int(_D["n_encoder_layers"]), ge=1)
+    n_decoder_layers: int = Field(default=int(_D["n_decoder_layers"]), ge=1)
+    d_ff: int = Field(default=int(_D["d_ff"]), ge=1)
+    dropout: float = Field(default=float(_D["dropout"]), ge=0, lt=1)
+    # False: every step attends to every step (the thesis decodes all steps at once)
+    causal: bool = bool(_D["causal"])
+    # --- optimisation (Adam; AdamW when weight_decay > 0) ---
+    lr: float = Field(default=float(_D["lr"]), gt=0)
+    lr_schedule: Literal["constant", "cosine"] = "cosine"
+    warmup_epochs: int = Field(default=int(_D["warmup_epochs"]), ge=0)
+    # cosine decays to lr * min_lr_ratio at max_epochs
+    min_lr_ratio: float = Field(default=float(_D["min_lr_ratio"]), gt=0, le=1)
+    weight_decay: float = Field(default=float(_D["weight_decay"]), ge=0)
+    grad_clip: float | None = Field(default=float(_D["grad_clip"]), gt=0)
+    # None: the whole training set in one batch
+    batch_size: int | None = Field(default=int(_D["batch_size"]), ge=1)
+    max_epochs: int = Field(default=int(_D["max_epochs"]), ge=1)
+    # stop when validation ADE has not improved for this many epochs (the best weights are kept)
+    patience: int = Field(default=int(_D["patience"]), ge=1)
+    checkpoint_every: int = Field(default=int(_D["checkpoint_every"]), ge=1)
+    # wall-clock cap for benchmarks; None in the pipeline (a time limit is not reproducible)
+    time_budget_s: float | None = Field(default=None, gt=0)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _fill_from_preset(cls, data: Any) -> Any:
+        if not isinstance(data, dict):
+            return data
+        preset = data.get("preset", "default")
+        if preset not in PRESETS:
+            return data  # the Literal check reports it with the allowed values
+        return {**PRESETS[preset], **data, "preset": preset}
+
+    @model_validator(mode="after")
+    def _check_heads(self) -> TransformerParams:
+        if self.d_model % self.n_heads:
+            raise ValueError(f"d_model ({self.d_model}) must be divisible by n_heads "
+                             f"({self.n_heads})")
+        if self.d_model % 2:
+            raise ValueError(f"d_model must be even for the sinusoidal encoding, got "
+                             f"{self.d_model}")
+        return self

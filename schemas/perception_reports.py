@@ -1,0 +1,112 @@
+"""JSON reports of the perception stages: reports/triangulate.json and reports/perception.json.
+
+`perception.json`'s `flagged` list (demo_id + reason + detail) is what the filter stage drops;
+`dropped` lists demos that could not be written at all (no tracker pose, an object never fitted).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+
+
+class PointCounts(_Strict):
+    """Keypoints per (frame, individual, bodypart) by outcome (tptraj.perception.triangulate)."""
+
+    ok: int = Field(ge=0)
+    missing_left: int = Field(ge=0)
+    missing_right: int = Field(ge=0)
+    missing_both: int = Field(ge=0)
+    epipolar: int = Field(ge=0)
+    cheirality: int = Field(ge=0)
+    depth_range: int = Field(ge=0)
+    reprojection: int = Field(ge=0)
+
+
+class NormalisedCounts(_Strict):
+    """DLC entries turned into missing, by quirk (tptraj.perception.dlc)."""
+
+    nan_xy: int = Field(ge=0)
+    nan_xy_likelihood_ge_cutoff: int = Field(ge=0)
+    zero_triplet: int = Field(ge=0)
+    nan_likelihood: int = Field(ge=0)
+    below_cutoff: int = Field(ge=0)
+
+
+class TriangulateDemo(_Strict):
+    frames: int = Field(ge=0)
+    frames_truncated: int = Field(ge=0)
+    points: PointCounts
+    points_by_individual: dict[str, PointCounts]
+    normalised_missing: dict[str, NormalisedCounts]
+    reproj_px_median: float | None = Field(default=None, ge=0)
+
+
+class TriangulateReport(_Strict):
+    demos: dict[str, TriangulateDemo]
+    totals: PointCounts
+    params: dict[str, Any]
+
+
+class FrameRejections(_Strict):
+    too_few_markers: int = Field(ge=0)
+    degenerate: int = Field(ge=0)
+    high_rms: int = Field(ge=0)
+    pose_outlier: int = Field(default=0, ge=0)
+
+
+class ObjectReport(_Strict):
+    frames_total: int = Field(ge=0)
+    frames_fitted: int = Field(ge=0)
+    rejections: FrameRejections
+    loo_markers_dropped: int = Field(default=0, ge=0)
+    reach_frame: int | None = None
+    reached_before_min_frames: bool = False
+    frames_used: int = Field(default=0, ge=0)
+    first_frame: int | None = None
+    last_frame: int | None = None
+    rms_mm_median: float | None = Field(default=None, ge=0)
+    worst_marker_mm_median: float | None = Field(default=None, ge=0)
+    position_spread_mm: float | None = Field(default=None, ge=0)
+
+
+class Gap(_Strict):
+    start: int = Field(ge=0)
+    length: int = Field(ge=1)
+
+
+class GripperReport(_Strict):
+    rows: int = Field(ge=0)
+    valid_rows: int = Field(ge=0)
+    high_error_rows: int = Field(ge=0)
+    gaps: int = Field(default=0, ge=0)
+    gap_rows: int = Field(default=0, ge=0)
+    longest_gap: int = Field(default=0, ge=0)
+    long_gaps: list[Gap] = []
+
+
+class DemoReport(_Strict):
+    objects: dict[str, ObjectReport]
+    gripper: GripperReport
+    unused_individuals: list[str] = []
+
+
+class DemoIssue(_Strict):
+    demo_id: str
+    reason: str
+    detail: str = ""
+
+
+class PerceptionReport(_Strict):
+    demos: dict[str, DemoReport]
+    flagged: list[DemoIssue]
+    dropped: list[DemoIssue]
+    n_demos: int = Field(ge=0)
+    n_written: int = Field(ge=0)
+    gripper_gaps: dict[str, float]
+    params: dict[str, Any]

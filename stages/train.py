@@ -1,0 +1,76 @@
+"""train@<model>: fit one registered model on the prepared data and save it.
+
+    python -m stages.train <model_name>
+
+Reads `paths`, `train` and `models.<model_name>` (validated by the model's config class),
+the normalised data (val split, stats) and — for models that train on augmentation — the
+augmented train split. Writes `${paths.models}/<name>/` (the fitted model),
+`${paths.models}/checkpoints/<name>/` (checkpoints of iterative models, kept across runs
+so an interrupted run resumes; `run.json` for every model) and `${paths.dvclive}/<name>/`
+(per-epoch metrics of iterative models, the fit time of every model).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from dvclive import Live
+from pydantic import ValidationError
+
+from schemas.params.base import PathsParams
+from schemas.params.train import TrainParams
+from tptraj import io
+from tptraj.data import DemoSet
+from tptraj.models.protocol import FitContext, get_model_class
+from tptraj.prep.normalise import NormStats
+
+
+def main(argv: list[str]) -> None:
+    if len(argv) != 1:
+        raise SystemExit("usage: python -m stages.train <model_name>")
+    name = argv[0]
+    paths = io.load_params("paths", PathsParams)
+    params = io.load_params("train", TrainParams)
+    model_class = get_model_class(name)
+    models = io.read_params_file().get("models") or {}
+    if name not in models:
+        raise KeyError(f"params.yaml: models.{name} is missing (known: {sorted(models)})")
+    try:
+        config = model_class.config_class.model_validate(models[name] or {})
+    except ValidationError as err:
+        first = err.errors()[0]
+        raise ValueError(f"params.yaml: models.{name}.{'.'.join(map(str, first['loc']))}: "
+                         f"{first['msg']} (got {first.get('input')!r})") from err
+
+    stats = NormStats.from_json(io.read_json(Path(paths.normalised) / "stats.json"))
+    normalised = DemoSet.read(paths.normalised, stats)
+    source = paths.augmented if model_class.trains_on_augmented else paths.normalised
+    train = DemoSet.read(source, stats).split("train")
+    val = normalised.split("val")
+    if len(train) == 0:
+        raise ValueError(f"{source}/index.parquet: no demo has split 'train'")
+
+    torch.set_num_threads(params.threads)
+    run_dir = Path(paths.models) / "checkpoints" / name
+    with Live(str(Path(paths.dvclive) / name), dvcyaml=None, save_dvc_exp=False) as live:
+        started = time.perf_counter()
+        model = model_class(config).fit(
+            train, val if len(val) else None, np.random.default_rng(params.seed),
+            FitContext(run_dir=run_dir, live=live, progress=params.progress))
+        fit_s = time.perf_counter() - started
+        # one-shot models leave no curve: their fit time becomes the one point of their plot
+        live.log_metric("fit_s", fit_s, plot=live.step == 0)
+    model.save(Path(paths.models) / name)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    io.write_json({"model": name, "fit_s": fit_s, "seed": params.seed, "train_source": source,
+                   "n_train": len(train), "n_val": len(val)}, run_dir / "run.json")
+    print(f"train@{name}: {len(train)} train / {len(val)} val demos, fit {fit_s:.1f} s "
+          f"-> {Path(paths.models) / name}")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])

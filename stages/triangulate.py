@@ -1,0 +1,40 @@
+"""Stage triangulate: DLC 2D detections of both cameras → 3D markers (formats.md §3, method A).
+
+Reads `${paths.raw}` (demos.csv, session/calibration.json, <demo>/left.csv + right.csv or
+DLC-named files); writes `${paths.markers}` (accepted points only, left-camera mm) and
+`${paths.reports}/triangulate.json` (every keypoint counted by outcome, quirks normalised to
+missing per view, frames dropped by truncation).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from schemas.markers import MarkerRow
+from schemas.params.base import PathsParams
+from schemas.params.perception import TriangulateParams
+from schemas.perception_reports import TriangulateReport
+from tptraj import io
+from tptraj.perception.calibration import read_calibration, read_demos_csv
+from tptraj.perception.session import read_stereo_pair, triangulate_demos
+
+
+def main() -> None:
+    paths = io.load_params("paths", PathsParams)
+    params = io.load_params("triangulate", TriangulateParams)
+    raw = Path(paths.raw)
+    calib = read_calibration(raw / "session" / "calibration.json")
+    pairs = {d.demo_id: read_stereo_pair(raw, d, calib, params)
+             for d in read_demos_csv(raw / "demos.csv")}
+    markers, report = triangulate_demos(pairs, calib, params)
+    checked = TriangulateReport.model_validate(report)
+    io.write_table(markers, MarkerRow, paths.markers)
+    io.write_json(checked.model_dump(mode="json"), Path(paths.reports) / "triangulate.json")
+    t = report["totals"]
+    print(f"triangulate: {len(pairs)} demos, {t['ok']} points accepted of "
+          f"{sum(t.values())} keypoint entries; rejected: "
+          f"{ {k: v for k, v in t.items() if k != 'ok' and v} }")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,64 @@
+"""One contract test over every registered model (design.md §5)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+
+from schemas.contract import validate_frame
+from schemas.demos import TrajectoryRow
+from tests.conftest import make_tiny_lab, normalised_splits
+from tptraj.models.protocol import REGISTRY, NotFittedError, TrajectoryModel, get_model_class
+
+get_model_class("mean")  # imports every model module, filling REGISTRY
+
+# small configs so the iterative models fit in a second; every other field keeps its default
+TINY: dict[str, dict[str, object]] = {
+    "tp_transformer": {"d_model": 16, "n_heads": 2, "n_encoder_layers": 1, "n_decoder_layers": 1,
+                       "d_ff": 32, "dropout": 0.0, "batch_size": 4, "max_epochs": 3,
+                       "checkpoint_every": 1},
+}
+
+
+def make(name: str) -> TrajectoryModel:
+    cls = REGISTRY[name]
+    return cls(cls.config_class.model_validate(TINY.get(name, {})))
+
+
+@pytest.fixture(scope="module")
+def splits():
+    torch.set_num_threads(1)
+    return normalised_splits(make_tiny_lab(seed=3, n_demos=10))
+
+
+@pytest.mark.parametrize("name", sorted(REGISTRY))
+def test_contract(name: str, splits, tmp_path) -> None:
+    train, val, test = splits
+    with pytest.raises(NotFittedError):
+        make(name).predict(test)
+
+    model = make(name).fit(train, val, np.random.default_rng(5))
+    assert model.fit(train, val, np.random.default_rng(5)) is model  # fit returns self
+    pred = model.predict(test)
+    validate_frame(pred, TrajectoryRow, f"{name} prediction")
+    assert list(pd.unique(pred["demo_id"])) == test.demo_ids
+    sizes = pred.groupby("demo_id", sort=False).size()
+    assert (sizes.to_numpy() == test.index["n_steps"].to_numpy()).all()
+    q = pred[["qx", "qy", "qz", "qw"]].to_numpy()
+    np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-9)
+    assert np.isfinite(pred[["x", "y", "z"]].to_numpy()).all()
+
+    # world scenes in -> world mm out, consistent with the normalised prediction
+    world = model.predict(test.to_world())
+    np.testing.assert_allclose(world[["x", "y", "z"]].to_numpy(),
+                               test.stats.inverse(pred)[["x", "y", "z"]].to_numpy(), atol=1e-6)
+
+    again = make(name).fit(train, val, np.random.default_rng(5)).predict(test)
+    pd.testing.assert_frame_equal(pred, again)
+
+    model.save(tmp_path / name)
+    loaded = REGISTRY[name].load(tmp_path / name)
+    pd.testing.assert_frame_equal(loaded.predict(test), pred, atol=1e-9, rtol=0)
+    assert not list(tmp_path.rglob("*.pkl")) and not list(tmp_path.rglob("*.pickle"))

@@ -1,0 +1,150 @@
+"""augment: rigid copies of the whole scene about the vertical, as specified and seeded."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy import stats as sps
+
+from schemas.contract import validate_frame
+from schemas.demos import IndexRow, SceneRow, TrajectoryRow
+from schemas.params.prep import AugmentParams
+from tptraj.data import DemoSet
+from tptraj.geometry import axis_vector, ndq, quat_conjugate, quat_multiply
+from tptraj.prep.augment import augment_demos
+from tptraj.prep.normalise import normalise_demos
+
+from .test_prep_synth import make_demos
+
+XYZ = ["x", "y", "z"]
+Q = ["qx", "qy", "qz", "qw"]
+
+
+def train_demos(rng: np.random.Generator, tasks: dict[str, int],
+                position_only: tuple[str, ...] = ()) -> DemoSet:
+    demos, _ = make_demos(rng, tasks, position_only=position_only)
+    split = np.where(np.arange(len(demos)) % 3 == 2, "val", "train")
+    return normalise_demos(replace(demos, index=demos.index.assign(split=split)))[0]
+
+
+class Arrays:
+    """Per demo: gripper positions (T, 3) and quaternions (T, 4), object positions (K, 3)."""
+
+    def __init__(self, demos: DemoSet) -> None:
+        assert demos.trajectories is not None
+        self.scene = {str(k): v.sort_values("individual")
+                      for k, v in demos.scenes.groupby("demo_id")}
+        traj = demos.trajectories
+        cut = np.flatnonzero(traj["step"].to_numpy() == 0)[1:]
+        ids = traj["demo_id"].to_numpy()[np.r_[0, cut]]
+        self.g = dict(zip(ids, np.split(traj[XYZ].to_numpy(), cut), strict=True))
+        self.q = dict(zip(ids, np.split(traj[Q].to_numpy(), cut), strict=True))
+        self.o = {k: v[XYZ].to_numpy() for k, v in self.scene.items()}
+
+    def __call__(self, demo_id: object) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return self.g[str(demo_id)], self.q[str(demo_id)], self.o[str(demo_id)]
+
+
+def test_none_is_a_pass_through(rng: np.random.Generator) -> None:
+    demos = train_demos(rng, {"a": 6})
+    for params in (AugmentParams(method="none", copies=5), AugmentParams(copies=0)):
+        out = augment_demos(demos, params, "y", np.random.default_rng(0))
+        train = demos.split("train")
+        pd.testing.assert_frame_equal(out.index, train.index)
+        pd.testing.assert_frame_equal(out.scenes, train.scenes)
+        assert out.trajectories is not None and train.trajectories is not None
+        pd.testing.assert_frame_equal(out.trajectories, train.trajectories)
+        assert out.stats == demos.stats
+
+
+@pytest.mark.parametrize("up_axis", ["y", "-z"])
+def test_copies_are_rigid_motions_of_their_source(rng: np.random.Generator, up_axis: str) -> None:
+    demos = train_demos(rng, {"a": 6, "b": 3}, position_only=("b",))
+    out = augment_demos(demos, AugmentParams(copies=4), up_axis, np.random.default_rng(1))
+    validate_frame(out.index, IndexRow)
+    validate_frame(out.scenes, SceneRow)
+    assert out.trajectories is not None
+    validate_frame(out.trajectories, TrajectoryRow)
+    train = demos.split("train")
+    assert set(out.index["split"]) == {"train"} and len(out) == 5 * len(train)
+    copies = out.index[out.index["source"] == "augment"]
+    assert (copies.groupby("source_demo").size() == 4).all()
+    assert set(copies["source_demo"]) == set(train.demo_ids)
+    up = axis_vector(up_axis)
+    points_and_quats = Arrays(out)
+    for row in copies.itertuples():
+        g0, q0, o0 = points_and_quats(row.source_demo)
+        g1, q1, o1 = points_and_quats(row.demo_id)
+        pts0, pts1 = np.vstack([g0, o0]), np.vstack([g1, o1])
+        d0 = np.linalg.norm(pts0[:, None] - pts0[None], axis=-1)
+        d1 = np.linalg.norm(pts1[:, None] - pts1[None], axis=-1)
+        np.testing.assert_allclose(d1, d0, atol=1e-6)
+        # heights along the up axis are unchanged: the rotation is about the vertical
+        np.testing.assert_allclose(pts1 @ up, pts0 @ up, atol=1e-6)
+        np.testing.assert_allclose(np.linalg.norm(q1, axis=1), 1.0, atol=1e-6)
+        s0 = points_and_quats.scene[str(row.source_demo)]
+        s1 = points_and_quats.scene[str(row.demo_id)]
+        known = s0["has_orientation"].to_numpy()
+        qo0, qo1 = s0[Q].to_numpy(), s1[Q].to_numpy()
+        np.testing.assert_array_equal(qo1[~known], np.tile([0, 0, 0, 1.0], ((~known).sum(), 1)))
+        if row.has_orientation:
+            for k in np.flatnonzero(known):  # object-relative gripper orientation kept
+                rel0 = quat_multiply(quat_conjugate(qo0[k]), q0)
+                rel1 = quat_multiply(quat_conjugate(qo1[k]), q1)
+                assert ndq(rel1, rel0).max() < 1e-6
+        else:
+            np.testing.assert_array_equal(q1, np.tile([0, 0, 0, 1.0], (len(q1), 1)))
+
+
+def recover_draws(out: DemoSet, up: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(step fractions p / (T − 1), signed angles θ) of every copy, from geometry alone: the
+    pivot is the one trajectory step that does not move; θ the turn of the other points."""
+    fractions, angles = [], []
+    points_and_quats = Arrays(out)
+    for row in out.index[out.index["source"] == "augment"].itertuples():
+        g0, _, o0 = points_and_quats(row.source_demo)
+        g1, _, o1 = points_and_quats(row.demo_id)
+        p = int(np.argmin(np.linalg.norm(g1 - g0, axis=1)))
+        fractions.append(p / (len(g0) - 1))
+        v0 = o0[0] - g0[p]
+        v1 = o1[0] - g0[p]
+        v0, v1 = v0 - (v0 @ up) * up, v1 - (v1 @ up) * up
+        angles.append(np.arctan2(np.cross(v0, v1) @ up, v0 @ v1))
+    return np.asarray(fractions), np.asarray(angles)
+
+
+def test_angle_and_point_distributions(rng: np.random.Generator) -> None:
+    demos = train_demos(rng, {"a": 3})
+    up = axis_vector("y")
+    params = AugmentParams(copies=300, angle_min_deg=-30.0, angle_max_deg=30.0, seed=3)
+    out = augment_demos(demos, params, "y", np.random.default_rng(params.seed))
+    fractions, angles = recover_draws(out, up)
+    deg = np.rad2deg(angles)
+    assert deg.min() >= -30.0 - 1e-6 and deg.max() < 30.0 + 1e-6
+    assert sps.kstest(deg, sps.uniform(loc=-30, scale=60).cdf).pvalue > 1e-3
+    counts, _ = np.histogram(fractions, bins=5, range=(0, 1))
+    assert sps.chisquare(counts).pvalue > 1e-3
+
+    full = augment_demos(demos, AugmentParams(copies=300), "y", np.random.default_rng(4))
+    _, angles = recover_draws(full, up)
+    assert sps.kstest(np.mod(np.rad2deg(angles), 360.0), sps.uniform(loc=0, scale=360).cdf
+                      ).pvalue > 1e-3
+
+
+def test_augment_is_seeded(rng: np.random.Generator) -> None:
+    demos = train_demos(rng, {"a": 3})
+    a = augment_demos(demos, AugmentParams(copies=2), "y", np.random.default_rng(9))
+    b = augment_demos(demos, AugmentParams(copies=2), "y", np.random.default_rng(9))
+    c = augment_demos(demos, AugmentParams(copies=2), "y", np.random.default_rng(10))
+    assert a.trajectories is not None and b.trajectories is not None
+    assert c.trajectories is not None
+    pd.testing.assert_frame_equal(a.trajectories, b.trajectories)
+    assert not np.allclose(a.trajectories[XYZ], c.trajectories[XYZ])
+
+
+def test_params_reject_an_empty_angle_range() -> None:
+    with pytest.raises(ValueError, match="angle_max_deg > angle_min_deg"):
+        AugmentParams(angle_min_deg=10, angle_max_deg=10)

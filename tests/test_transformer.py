@@ -1,0 +1,267 @@
+"""TP-Transformer: architecture (thesis §3.4), invariances, masking, learning, persistence.
+
+The tiny synthetic tasks below also serve test_train_stage.py and the benchmark's fallback.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+
+from schemas.params.transformer import TransformerParams
+from tptraj.data import DemoSet, trajectories_frame
+from tptraj.geometry import quat_about_axis, quat_rotate, quat_slerp
+from tptraj.models.protocol import REGISTRY, FitContext
+from tptraj.models.transformer import TPTransformer, TPTransformerNet, count_parameters
+from tptraj.models.transformer.configuration import NetworkConfig, Vocabulary
+from tptraj.models.transformer.modeling import DecoderLayer, EncoderLayer, sinusoidal_encoding
+from tptraj.models.transformer.policy import ade_per_demo, encode, vocabulary_of
+from tptraj.prep.normalise import fit_stats
+
+torch.set_num_threads(1)
+
+UP = np.array([0.0, 1.0, 0.0])
+TASKS = {  # task -> (objects in the scene, n_steps): different lengths and object counts
+    "pick": (("cup", "block"), 12),
+    "stack": (("cup", "block", "plate"), 16),
+}
+TINY: dict[str, object] = {"d_model": 16, "n_heads": 2, "n_encoder_layers": 1,
+                           "n_decoder_layers": 1, "d_ff": 32, "dropout": 0.0, "batch_size": 4,
+                           "checkpoint_every": 1}
+
+
+def synthetic_demos(n_per_task: int, rng: np.random.Generator, split: str = "train",
+                    orientation: bool = True, prefix: str = "d",
+                    lengths: dict[str, int] | None = None) -> DemoSet:
+    """World-mm demos: the gripper goes from the cup's handle to a point beside the last
+    object, turning from the cup's yaw to that object's yaw (scalar-last quaternions).
+    `lengths` overrides the tasks' step counts."""
+    index, scenes, ids, poses = [], [], [], {}
+    for task, (objects, default_steps) in TASKS.items():
+        steps = (lengths or {}).get(task, default_steps)
+        for k in range(n_per_task):
+            demo = f"{prefix}{task}{k:03d}"
+            xyz = np.array([-1700.0, -400.0, -1650.0]) + rng.uniform(-150, 150, (len(objects), 3))
+            xyz[:, 1] = -400.0
+            q = quat_about_axis(UP, rng.uniform(-np.pi, np.pi, len(objects)))
+            for name, p, qi in zip(objects, xyz, q, strict=True):
+                scenes.append({"demo_id": demo, "individual": f"{name}1", "object_type": name,
+                               "x": p[0], "y": p[1], "z": p[2], "qx": qi[0], "qy": qi[1],
+                               "qz": qi[2], "qw": qi[3], "has_orientation": orientation,
+                               "fit_rms_mm": 0.5, "n_markers": 4, "n_frames": 10})
+            s = np.linspace(0.0, 1.0, steps)
+            start = xyz[0] + quat_rotate(q[0], np.array([60.0, 0.0, 0.0]))
+            goal = xyz[-1] + quat_rotate(q[-1], np.array([0.0, 0.0, 40.0]))
+            blend = (0.5 - 0.5 * np.cos(np.pi * s))[:, None]
+            p = start + blend * (goal - start) + np.sin(np.pi * s)[:, None] * 120.0 * UP
+            qq = quat_slerp(np.broadcast_to(q[0], (steps, 4)), np.broadcast_to(q[-1], (steps, 4)),
+                            s) if orientation else np.tile([0.0, 0.0, 0.0, 1.0], (steps, 1))
+            poses[demo] = np.hstack([p, qq])
+            ids.append(demo)
+            index.append({"demo_id": demo, "task": task, "n_steps": steps, "split": split,
+                          "source": "simulate", "source_demo": demo,
+                          "has_orientation": orientation})
+    traj = pd.concat([trajectories_frame([d], poses[d][None], 12.5) for d in ids],
+                     ignore_index=True)
+    return DemoSet(index=pd.DataFrame(index), scenes=pd.DataFrame(scenes), trajectories=traj)
+
+
+def normalised_sets(n_train: int, n_val: int, seed: int = 0,
+                    orientation: bool = True) -> tuple[DemoSet, DemoSet]:
+    rng = np.random.default_rng(seed)
+    train = synthetic_demos(n_train, rng, "train", orientation, "t")
+    val = synthetic_demos(n_val, rng, "val", orientation, "v")
+    assert train.trajectories is not None
+    stats = fit_stats(train.trajectories)
+    return train.to_normalised(stats), val.to_normalised(stats)
+
+
+def tiny_model(**overrides: object) -> TPTransformer:
+    return TPTransformer(TransformerParams.model_validate({**TINY, "max_epochs": 3, **overrides}))
+
+
+def weights(model: TPTransformer) -> dict[str, torch.Tensor]:
+    return {k: v.clone() for k, v in model.net_.state_dict().items()}
+
+
+# --- architecture --------------------------------------------------------------------------
+
+def test_thesis_preset_has_the_thesis_size_and_structure() -> None:
+    params = TransformerParams(preset="thesis")
+    assert (params.d_model, params.n_heads, params.n_encoder_layers, params.n_decoder_layers,
+            params.d_ff, params.dropout, params.lr, params.lr_schedule) == \
+        (32, 8, 3, 3, 2048, 0.2, 1e-3, "constant")
+    # the thesis's data: cup, pitcher, teabag... — its 838,663 implies a 12-wide token
+    vocab = Vocabulary.from_data(["a", "b", "c"], ["t1", "t2"], 150, 12.5)
+    net = TPTransformerNet(NetworkConfig.from_params(params, vocab))
+    assert vocab.token_width == 7 + 4 + 2 == 13
+    assert count_parameters(net) == 838_016 + (13 + 1) * 32 + 33 * 7 == 838_695
+    # vocabulary effect: 32 parameters per one-hot column; the thesis figure is inside the range
+    assert abs(count_parameters(net) - 838_663) == 32
+    assert sum(isinstance(m, EncoderLayer) for m in net.modules()) == 3
+    assert sum(isinstance(m, DecoderLayer) for m in net.modules()) == 3
+    # one shared input layer for objects and gripper steps; head to a 7-d pose
+    assert [n for n, m in net.named_modules() if isinstance(m, torch.nn.Linear)
+            and m.in_features == vocab.token_width] == ["embed"]
+    assert net.head.out_features == 7
+
+
+def test_sinusoidal_encoding_is_eq_3_6() -> None:
+    pe = sinusoidal_encoding(5, 8)
+    pos, i = 3, 1
+    assert pe[pos, 2 * i] == pytest.approx(np.sin(pos / 10000 ** (2 * i / 8)), abs=1e-6)
+    assert pe[pos, 2 * i + 1] == pytest.approx(np.cos(pos / 10000 ** (2 * i / 8)), abs=1e-6)
+
+
+def test_registered_and_presets_override() -> None:
+    # REGISTRY, not get_model_class: the latter imports every model module of the project
+    assert REGISTRY["tp_transformer"] is TPTransformer
+    p = TransformerParams(preset="thesis", max_epochs=7)
+    assert p.max_epochs == 7 and p.d_ff == 2048
+    with pytest.raises(ValueError, match="divisible"):
+        TransformerParams(d_model=30, n_heads=4)
+
+
+# --- invariance and masking ----------------------------------------------------------------
+
+def test_object_order_does_not_change_the_prediction() -> None:
+    train, val = normalised_sets(3, 2)
+    model = tiny_model(max_epochs=2).fit(train, val, np.random.default_rng(0))
+    shuffled = DemoSet(val.index, val.scenes.sample(frac=1.0, random_state=3)
+                       .reset_index(drop=True), None, val.stats)
+    a = model.predict(val.without_trajectories())
+    b = model.predict(shuffled)
+    diff = np.abs(a[["x", "y", "z", "qx", "qy", "qz", "qw"]].to_numpy()
+                  - b[["x", "y", "z", "qx", "qy", "qz", "qw"]].to_numpy()).max()
+    assert diff < 1e-5
+
+
+def test_padded_positions_change_neither_loss_nor_valid_outputs() -> None:
+    train, _ = normalised_sets(2, 1)
+    vocab = vocabulary_of(train)
+    batch = encode(train, vocab)
+    assert batch.targets is not None
+    # two tasks of 12 and 16 steps with 2 and 3 objects: both kinds of padding occur
+    assert (~batch.step_mask).any() and (~batch.object_mask).any()
+    torch.manual_seed(0)
+    params = TransformerParams.model_validate(TINY)
+    net = TPTransformerNet(NetworkConfig.from_params(params, vocab)).eval()
+
+    def run(objects: torch.Tensor, queries: torch.Tensor,
+            targets: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        pred = net(objects, batch.object_mask, queries, batch.step_mask)
+        return pred, ade_per_demo(pred, targets, batch.step_mask, batch.orientation)
+
+    pred0, loss0 = run(batch.objects, batch.queries, batch.targets)
+    gen = torch.Generator().manual_seed(1)
+    objects, queries, targets = batch.objects.clone(), batch.queries.clone(), batch.targets.clone()
+    objects[~batch.object_mask] = torch.randn(objects[~batch.object_mask].shape, generator=gen)
+    queries[~batch.step_mask] = torch.randn(queries[~batch.step_mask].shape, generator=gen)
+    targets[~batch.step_mask] = 1e3
+    pred1, loss1 = run(objects, queries, targets)
+    valid = batch.step_mask
+    assert torch.equal(pred0[valid], pred1[valid])
+    assert torch.equal(loss0, loss1)
+    # and the check has teeth: a real object changes the valid outputs
+    objects[0, 0, 0] += 1.0
+    assert not torch.allclose(run(objects, queries, targets)[0][valid], pred0[valid])
+
+
+def test_position_only_data_ignores_quaternions() -> None:
+    train, val = normalised_sets(2, 1, orientation=False)
+    batch = encode(train, vocabulary_of(train))
+    assert torch.all(batch.objects[..., 3:7] == 0)  # no orientation information enters
+    pred = torch.zeros(batch.targets.shape) if batch.targets is not None else None
+    assert pred is not None and batch.targets is not None
+    pred[..., :3] = batch.targets[..., :3]
+    pred[..., 3:] = torch.tensor([1.0, 0.0, 0.0, 0.0])  # wrong, but it must not count
+    assert float(ade_per_demo(pred, batch.targets, batch.step_mask, batch.orientation).max()) \
+        < 1e-5
+    model = tiny_model(max_epochs=1).fit(train, val, np.random.default_rng(0))
+    out = model.predict(val.without_trajectories())
+    assert np.allclose(out[["qx", "qy", "qz", "qw"]].to_numpy(), [0, 0, 0, 1])
+
+
+# --- learning, resume, persistence ---------------------------------------------------------
+
+def test_two_demos_are_overfit() -> None:
+    rng = np.random.default_rng(5)
+    world = synthetic_demos(1, rng)
+    assert world.trajectories is not None
+    stats = fit_stats(world.trajectories)
+    train = world.to_normalised(stats)
+    model = TPTransformer(TransformerParams.model_validate(
+        {**TINY, "d_model": 32, "d_ff": 64, "lr": 1e-2, "warmup_epochs": 5,
+         "max_epochs": 300, "patience": 300}))
+    model.fit(train, train, np.random.default_rng(0))
+    curve = [float(h["val_ade_mm"] or np.nan) for h in model.history_]
+    best, first = min(curve), curve[0]
+    # ~9 mm demo-to-demo spread of the scale; overfitting two demos gets far below it
+    assert best < 0.03 * first and best < 3.0, (first, best)
+    pred = model.predict(world.without_trajectories())
+    err = pd.Series(np.linalg.norm(pred[["x", "y", "z"]].to_numpy()
+                                   - world.trajectories[["x", "y", "z"]].to_numpy(), axis=1))
+    per_demo = err.groupby(pred["demo_id"].to_numpy()).mean()
+    assert per_demo.mean() == pytest.approx(best, rel=1e-3)  # world mm, like the metric
+
+
+def test_resume_after_interruption_gives_the_uninterrupted_weights(tmp_path) -> None:
+    train, val = normalised_sets(3, 2)
+    n = 3
+    full = tiny_model(max_epochs=2 * n, dropout=0.1, patience=100)
+    full.fit(train, val, np.random.default_rng(7), FitContext(run_dir=tmp_path / "a"))
+
+    class Interrupt(Exception):
+        pass
+
+    def interrupt(epoch: int) -> None:
+        if epoch == n:
+            raise Interrupt
+
+    run = tmp_path / "b"
+    with pytest.raises(Interrupt):
+        tiny_model(max_epochs=2 * n, dropout=0.1, patience=100).fit(
+            train, val, np.random.default_rng(7), FitContext(run_dir=run, on_epoch_end=interrupt))
+    resumed = tiny_model(max_epochs=2 * n, dropout=0.1, patience=100)
+    epochs: list[int] = []
+    resumed.fit(train, val, np.random.default_rng(7),
+                FitContext(run_dir=run, on_epoch_end=epochs.append))
+    assert epochs == list(range(n + 1, 2 * n + 1))  # it continued, it did not restart
+    w_full, w_res = weights(full), weights(resumed)
+    assert all(torch.equal(w_full[k], w_res[k]) for k in w_full)
+    for key in ("train_loss", "val_ade_mm", "val_ndq", "lr"):
+        assert [h[key] for h in full.history_] == [h[key] for h in resumed.history_], key
+    # a changed config does not resume someone else's run
+    other: list[int] = []
+    tiny_model(max_epochs=2, lr=5e-3).fit(train, val, np.random.default_rng(7),
+                                          FitContext(run_dir=run, on_epoch_end=other.append))
+    assert other == [1, 2]
+
+
+def test_save_load_round_trip_and_seeded_determinism(tmp_path) -> None:
+    train, val = normalised_sets(3, 2)
+    model = tiny_model().fit(train, val, np.random.default_rng(3))
+    again = tiny_model().fit(train, val, np.random.default_rng(3))
+    w1, w2 = weights(model), weights(again)
+    assert all(torch.equal(w1[k], w2[k]) for k in w1)
+    model.save(tmp_path / "m")
+    loaded = TPTransformer.load(tmp_path / "m")
+    world = val.to_world().without_trajectories()
+    a, b = model.predict(world), loaded.predict(world)
+    pd.testing.assert_frame_equal(a, b, check_exact=True)
+    assert len(a) == int(val.index["n_steps"].sum())
+    assert np.allclose(np.linalg.norm(a[["qx", "qy", "qz", "qw"]].to_numpy(), axis=1), 1.0)
+    # world units out: compare with the world ground truth's scale
+    truth = val.to_world().trajectories
+    assert truth is not None and abs(a["x"].mean() - truth["x"].mean()) < 300
+
+
+def test_unknown_object_type_is_a_clear_error() -> None:
+    train, val = normalised_sets(2, 1)
+    model = tiny_model(max_epochs=1).fit(train, val, np.random.default_rng(0))
+    scenes = val.scenes.copy()
+    scenes.loc[0, "object_type"] = "kettle"
+    with pytest.raises(ValueError, match="kettle"):
+        model.predict(DemoSet(val.index, scenes, None, val.stats))

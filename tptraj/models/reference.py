@@ -1,0 +1,212 @@
+"""The three reference baselines every claim must beat (design.md §6).
+
+- `mean`: per task, the per-step mean of the training demos; it ignores the scene.
+- `ridge`: per task and step, a ridge regression of the gripper pose on the objects' initial
+  positions (all steps solved at once; intercept unpenalised; λ picked on the validation split
+  by position ADE, `default_lambda` without one).
+- `frame_mean`: per task, the per-step mean of the training trajectories expressed in one
+  frame (object, paired-object or world), mapped back through the test scene's frame; the frame
+  is picked on the validation split (on the training split when there is none) — TP-GMM's idea
+  with one component and one frame.
+
+Quaternions are averaged/regressed component-wise after per-sequence sign alignment, then
+renormalised (the tight clusters of aligned data make that accurate).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from schemas.params.baselines import FrameMeanConfig, MeanConfig, RidgeConfig
+from tptraj import io
+from tptraj.data import DemoSet
+from tptraj.geometry import FloatArray, quat_align_sequences
+from tptraj.models.frames import (
+    FrameGaussianModel,
+    FrameSpec,
+    TaskState,
+    assemble_poses,
+    common_individuals,
+    frame_names,
+    frame_transforms,
+    fuse_in_world,
+    lookup_object,
+    predict_per_task,
+    rate_hz,
+    scene_lookup,
+    task_n_steps,
+)
+from tptraj.models.protocol import TrajectoryModel, load_arrays, register, save_arrays
+
+
+def position_ade(pred: FloatArray, truth: FloatArray) -> float:
+    """Mean Euclidean position error of poses (N, T, ≥3), in their units."""
+    return float(np.mean(np.linalg.norm(pred[..., :3] - truth[..., :3], axis=-1)))
+
+
+def _unit_cov(n_frames: int, steps: int, dim: int) -> FloatArray:
+    return np.broadcast_to(np.eye(dim), (n_frames, steps, dim, dim)).copy()
+
+
+@register
+class MeanBaseline(FrameGaussianModel):
+    name = "mean"
+    config_class = MeanConfig
+
+    def frame_spec(self) -> FrameSpec:
+        return FrameSpec(objects=False, pairs=False, global_frame=True)
+
+    def _fit_local(self, local: FloatArray, s: FloatArray,
+                   rng: np.random.Generator) -> tuple[FloatArray, FloatArray, dict[str, Any]]:
+        mean = local.mean(axis=0)  # (F=1, T, D)
+        return mean, _unit_cov(*mean.shape), {}
+
+
+@register
+class FrameMeanBaseline(FrameGaussianModel):
+    name = "frame_mean"
+    config_class = FrameMeanConfig
+
+    def _fit_local(self, local: FloatArray, s: FloatArray,
+                   rng: np.random.Generator) -> tuple[FloatArray, FloatArray, dict[str, Any]]:
+        mean = local.mean(axis=0)
+        return mean, _unit_cov(*mean.shape), {}
+
+    def _fit_task(self, train: DemoSet, val: DemoSet | None,
+                  rng: np.random.Generator) -> TaskState:
+        has_ori = bool(train.index["has_orientation"].any())
+        dim = 7 if has_ori else 3
+        frames = frame_names(train.scenes, train.demo_ids, self.frame_spec())
+        local = self._local_demos(train, frames, dim)
+        mean, cov, _ = self._fit_local(local, np.zeros(local.shape[2]), rng)
+        judge = val if val is not None and len(val) > 0 else train
+        truth = judge.trajectory_array()
+        rot, origin = frame_transforms(judge.scenes, judge.demo_ids, frames, self.up_axis)
+        scores = {}
+        for f, name in enumerate(frames):
+            pred, _ = fuse_in_world(mean[f:f + 1], cov[f:f + 1], rot[:, f:f + 1],
+                                    origin[:, f:f + 1])
+            scores[name] = position_ade(assemble_poses(pred), truth)
+        best = min(frames, key=lambda n: scores[n])
+        k = frames.index(best)
+        info = {"frame": best, "selected_on": "val" if judge is val else "train",
+                "candidate_ade": scores}
+        return TaskState([best], has_ori, local.shape[2], rate_hz(train), mean[k:k + 1],
+                         cov[k:k + 1], info)
+
+
+@dataclass
+class RidgeState:
+    objects: list[str]
+    has_orientation: bool
+    n_steps: int
+    rate_hz: float
+    lam: float
+    x_mean: FloatArray  # (P,)
+    y_mean: FloatArray  # (T·D,)
+    weights: FloatArray  # (P, T·D)
+    info: dict[str, Any]
+
+
+def object_features(demos: DemoSet, objects: list[str]) -> FloatArray:
+    """Flattened initial positions of the named objects, (N, 3·len(objects))."""
+    table = scene_lookup(demos.scenes)
+    why = f"the ridge baseline's features ({objects})"
+    return np.stack([np.concatenate([lookup_object(table, d, o, why)[0] for o in objects])
+                     for d in demos.demo_ids])
+
+
+def ridge_fit(x: FloatArray, y: FloatArray, lam: float) -> tuple[FloatArray, FloatArray,
+                                                                  FloatArray]:
+    """Ridge with unpenalised intercept. x (N, P), y (N, Q) -> x_mean, y_mean, W (P, Q)."""
+    xm, ym = x.mean(axis=0), y.mean(axis=0)
+    xc, yc = x - xm, y - ym
+    w = np.linalg.solve(xc.T @ xc + lam * np.eye(x.shape[1]), xc.T @ yc)
+    return xm, ym, w
+
+
+@register
+class RidgeBaseline(TrajectoryModel):
+    name = "ridge"
+    config_class = RidgeConfig
+
+    def _targets(self, demos: DemoSet, dim: int, reference: FloatArray | None) -> FloatArray:
+        poses = demos.trajectory_array()[..., :dim]
+        if dim == 7:
+            ref = poses[0, :, 3:] if reference is None else reference
+            poses[..., 3:] = quat_align_sequences(poses[..., 3:], ref)
+        return poses
+
+    def _fit(self, train: DemoSet, val: DemoSet | None, rng: np.random.Generator) -> None:
+        cfg = self.config
+        assert isinstance(cfg, RidgeConfig)
+        self.tasks_: dict[str, RidgeState] = {}
+        for task in train.tasks:
+            start = time.perf_counter()
+            sub = train.task(task)
+            steps = task_n_steps(sub, task)
+            has_ori = bool(sub.index["has_orientation"].any())
+            dim = 7 if has_ori else 3
+            objects = common_individuals(sub.scenes, sub.demo_ids)
+            x = object_features(sub, objects)
+            poses = self._targets(sub, dim, None)
+            y = poses.reshape(len(sub), -1)
+            sub_val = val.task(task) if val is not None and task in val.tasks else None
+            scores: dict[str, float] = {}
+            if sub_val is not None and len(sub_val) > 0:
+                xv = object_features(sub_val, objects)
+                truth = sub_val.trajectory_array()
+                for lam in cfg.lambdas:
+                    xm, ym, w = ridge_fit(x, y, lam)
+                    pred = ((xv - xm) @ w + ym).reshape(len(sub_val), steps, dim)
+                    scores[repr(lam)] = position_ade(pred, truth)
+                lam_best = min(cfg.lambdas, key=lambda v: scores[repr(v)])
+            else:
+                lam_best = cfg.default_lambda
+            xm, ym, w = ridge_fit(x, y, lam_best)
+            self.tasks_[task] = RidgeState(objects, has_ori, steps, rate_hz(sub), lam_best,
+                                           xm, ym, w, {"val_ade": scores})
+            self.tasks_[task].info["fit_seconds"] = time.perf_counter() - start
+
+    @property
+    def fit_seconds_(self) -> dict[str, float]:
+        return {t: float(s.info["fit_seconds"]) for t, s in self.tasks_.items()}
+
+    def _predict_task(self, state: RidgeState, request: DemoSet) -> FloatArray:
+        x = object_features(request, state.objects)
+        dim = 7 if state.has_orientation else 3
+        mean = ((x - state.x_mean) @ state.weights + state.y_mean).reshape(len(request),
+                                                                          state.n_steps, dim)
+        return assemble_poses(mean)
+
+    def _predict(self, request: DemoSet) -> pd.DataFrame:
+        return predict_per_task(request, self.tasks_, self._predict_task)
+
+    def _save_state(self, directory: Path) -> None:
+        meta, arrays = {}, {}
+        for i, (task, s) in enumerate(sorted(self.tasks_.items())):
+            meta[task] = {"key": i, "objects": s.objects, "has_orientation": s.has_orientation,
+                          "n_steps": s.n_steps, "rate_hz": s.rate_hz, "lam": s.lam,
+                          "info": s.info}
+            arrays.update({f"t{i}_x_mean": s.x_mean, f"t{i}_y_mean": s.y_mean,
+                           f"t{i}_weights": s.weights})
+        io.write_json({"tasks": meta}, directory / "state.json")
+        save_arrays(directory / "state.npz", arrays)
+
+    def _load_state(self, directory: Path) -> None:
+        meta = io.read_json(directory / "state.json")["tasks"]
+        arrays = load_arrays(directory / "state.npz")
+        self.tasks_ = {}
+        for task, m in meta.items():
+            k = m["key"]
+            self.tasks_[task] = RidgeState(list(m["objects"]), bool(m["has_orientation"]),
+                                           int(m["n_steps"]), float(m["rate_hz"]),
+                                           float(m["lam"]), arrays[f"t{k}_x_mean"],
+                                           arrays[f"t{k}_y_mean"], arrays[f"t{k}_weights"],
+                                           dict(m["info"]))

@@ -1,0 +1,88 @@
+"""What the network is built from: the token layout learned from the data (`Vocabulary`)
+and the architecture numbers (`NetworkConfig`). The network takes only a NetworkConfig.
+
+Token layout (thesis eq. 3.5), width 7 + n_types + n_tasks:
+
+    [x, y, z, qx, qy, qz, qw | one-hot object type (gripper included) | one-hot task]
+
+Object tokens carry the object's initial pose (normalised positions). Decoder tokens are
+the same layout with the gripper's type and a zero pose, one per time step. An object whose
+orientation is unknown (`scenes.has_orientation` false) gets a zero quaternion slot: the
+identity stored in the artifact would claim "not rotated", zero means "no information" and
+cannot be confused with a real rotation (unit quaternions never vanish).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any
+
+from schemas.params.transformer import TransformerParams
+
+GRIPPER = "<gripper>"
+POSE_WIDTH = 7
+
+
+@dataclass(frozen=True)
+class Vocabulary:
+    """Object types and tasks seen in training, in a fixed (sorted) order."""
+
+    object_types: tuple[str, ...]  # GRIPPER first
+    tasks: tuple[str, ...]
+    max_steps: int  # the longest task length in training (T_max)
+    rate_hz: float  # the recording rate, for the `t` column of predictions
+
+    @classmethod
+    def from_data(cls, object_types: list[str], tasks: list[str], max_steps: int,
+                  rate_hz: float) -> Vocabulary:
+        if GRIPPER in object_types:
+            raise ValueError(f"scenes.object_type: {GRIPPER!r} is reserved for the gripper token")
+        return cls(object_types=(GRIPPER, *sorted(set(object_types))),
+                   tasks=tuple(sorted(set(tasks))), max_steps=max_steps, rate_hz=rate_hz)
+
+    @property
+    def token_width(self) -> int:
+        return POSE_WIDTH + len(self.object_types) + len(self.tasks)
+
+    def type_column(self, object_type: str, where: str) -> int:
+        if object_type not in self.object_types:
+            raise ValueError(f"{where}: object_type {object_type!r} was not in the training "
+                             f"data; known: {list(self.object_types[1:])}")
+        return POSE_WIDTH + self.object_types.index(object_type)
+
+    def task_column(self, task: str, where: str) -> int:
+        if task not in self.tasks:
+            raise ValueError(f"{where}: task {task!r} was not in the training data; "
+                             f"known: {list(self.tasks)}")
+        return POSE_WIDTH + len(self.object_types) + self.tasks.index(task)
+
+    def to_json(self) -> dict[str, Any]:
+        return {"object_types": list(self.object_types), "tasks": list(self.tasks),
+                "max_steps": self.max_steps, "rate_hz": self.rate_hz}
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> Vocabulary:
+        return cls(object_types=tuple(data["object_types"]), tasks=tuple(data["tasks"]),
+                   max_steps=int(data["max_steps"]), rate_hz=float(data["rate_hz"]))
+
+
+@dataclass(frozen=True)
+class NetworkConfig:
+    token_width: int
+    d_model: int
+    n_heads: int
+    n_encoder_layers: int
+    n_decoder_layers: int
+    d_ff: int
+    dropout: float
+    causal: bool
+
+    @classmethod
+    def from_params(cls, params: TransformerParams, vocabulary: Vocabulary) -> NetworkConfig:
+        return cls(token_width=vocabulary.token_width, d_model=params.d_model,
+                   n_heads=params.n_heads, n_encoder_layers=params.n_encoder_layers,
+                   n_decoder_layers=params.n_decoder_layers, d_ff=params.d_ff,
+                   dropout=params.dropout, causal=params.causal)
+
+    def to_json(self) -> dict[str, Any]:
+        return asdict(self)

@@ -1,0 +1,292 @@
+"""DeepLabCut 2D CSV reader (formats.md §1).
+
+Every reject rule of formats.md §1.6 raises `DlcFormatError` naming file, row (1-based line of
+the file), column (1-based) and what was expected. The documented quirks (NaN coordinates,
+NaN with likelihood 1, the `0,0,0` triplet, a missing likelihood, likelihood below the cut-off)
+become *missing*, never a point; each is counted in `DlcTable.normalised`.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from tptraj.geometry import FloatArray
+
+# formats.md §1.1: <video stem><scorer>[tracker][_filtered].(h5|csv)
+DLC_NAME_RE = re.compile(
+    r"^(.+?)((DLC|DeepCut)_[^_]+_.+?shuffle\d+_(\d+|snapshot_(best-)?\d+)\S*?)"
+    r"(_el|_bx|_sk|_tr|_ctd)?(_filtered)?\.(h5|csv)$"
+)
+
+# first cells of the header rows, per variant (§1.2, §1.5 combined lab files)
+HEADER_VARIANTS: tuple[tuple[str, ...], ...] = (
+    ("scorer", "individuals", "bodyparts", "coords"),
+    ("scorer", "bodyparts", "coords"),
+    ("individuals", "bodyparts", "coords"),
+)
+SINGLE_ANIMAL = "single"  # individual name given to single-animal files' bodyparts
+BOUNDS_MARGIN_PX = 5.0
+
+
+class DlcFormatError(ValueError):
+    """A DLC file breaks a rule of formats.md §1.6."""
+
+
+@dataclass(frozen=True)
+class DlcTable:
+    """One camera's 2D detections.
+
+    frames: (F,) int frame indices, strictly increasing.
+    keys: K (individual, bodypart) pairs, in file order.
+    xy: (F, K, C, 2) pixels, NaN where missing; C = candidates per keypoint (x2,y2,... columns).
+    likelihood: (F, K, C), NaN where missing.
+    normalised: counts of quirk entries turned into missing, by reason.
+    """
+
+    path: str
+    frames: np.ndarray
+    keys: list[tuple[str, str]]
+    xy: FloatArray
+    likelihood: FloatArray
+    normalised: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def n_candidates(self) -> int:
+        return int(self.xy.shape[2])
+
+
+def match_dlc_name(name: str) -> tuple[str, str] | None:
+    """(video stem, scorer) of a DLC output file name, or None if it does not match."""
+    m = DLC_NAME_RE.match(name)
+    return (m.group(1), m.group(2)) if m else None
+
+
+def find_dlc_file(directory: Path, view: str) -> Path:
+    """`<dir>/<view>.csv`, else the one DLC-named CSV whose video stem ends in `-<view>`."""
+    plain = directory / f"{view}.csv"
+    if plain.exists():
+        return plain
+    hits = []
+    for path in sorted(directory.glob("*.csv")):
+        parsed = match_dlc_name(path.name)
+        if parsed and parsed[0].endswith(f"-{view}"):
+            hits.append(path)
+    if len(hits) != 1:
+        raise FileNotFoundError(
+            f"{directory}: expected {view}.csv or exactly one DLC CSV named "
+            f"'<demo_id>-{view}DLC_…csv', found {[p.name for p in hits]}"
+        )
+    return hits[0]
+
+
+def _split(line: str) -> list[str]:
+    return [c.strip() for c in line.rstrip("\r\n").split(",")]
+
+
+def _sniff_header(path: str, lines: list[str]) -> tuple[str, ...]:
+    firsts = tuple(_split(line)[0].lower() for line in lines[:4])
+    for variant in HEADER_VARIANTS:
+        if firsts[: len(variant)] == variant:
+            return variant
+    raise DlcFormatError(
+        f"{path}: row 1 column 1: header rows not recognised: expected first cells "
+        f"{' / '.join(','.join(v) for v in HEADER_VARIANTS)}, got {list(firsts)}"
+    )
+
+
+def _parse_coords(path: str, coords: list[str], row: int) -> list[int]:
+    """Candidate index per triplet from the coords row, e.g. x,y,likelihood,x2,y2,likelihood2."""
+    cells = coords[1:]
+    if len(cells) % 3:
+        raise DlcFormatError(f"{path}: row {row}: column count {len(cells)} after the index is "
+                             "not a multiple of 3 (expected x,y,likelihood triplets)")
+    candidates = []
+    for j in range(0, len(cells), 3):
+        trip = cells[j:j + 3]
+        if trip == ["x", "y", "z"]:
+            raise DlcFormatError(f"{path}: row {row} column {j + 2}: a 3D file (x,y,z) where a "
+                                 "2D file (x,y,likelihood) is expected")
+        m = re.fullmatch(r"x(\d*)", trip[0])
+        suffix = m.group(1) if m else None
+        if suffix is None or trip[1:] != [f"y{suffix}", f"likelihood{suffix}"]:
+            raise DlcFormatError(
+                f"{path}: row {row} column {j + 2}: coords not an exact repeat of the triplet: "
+                f"expected x,y,likelihood (or x2,y2,likelihood2, …), got {','.join(trip)}"
+            )
+        candidates.append(int(suffix) - 1 if suffix else 0)
+    return candidates
+
+
+def read_dlc_csv(path: str | Path, pcutoff: float,
+                 image_size: tuple[int, int] | None = None) -> DlcTable:
+    """Read a single- or multi-animal DLC 2D CSV.
+
+    pcutoff: likelihood below it is missing. image_size: (width, height) for the bounds check
+    (coordinates outside [−5, W+5]×[−5, H+5] are rejected), or None to skip it.
+    """
+    name = str(path)
+    with open(path, encoding="utf-8", newline="") as handle:
+        head = [handle.readline() for _ in range(5)]
+    variant = _sniff_header(name, head)
+    n_head = len(variant)
+    header = [_split(line) for line in head[:n_head]]
+    first_data = _split(head[n_head])[0] if head[n_head].strip() else ""
+    if not re.fullmatch(r"\d+", first_data):
+        raise DlcFormatError(f"{name}: row {n_head + 1} column 1: expected the first data row "
+                             f"(an integer frame index) after {n_head} header rows, got "
+                             f"{first_data!r}")
+    width = len(header[-1])
+    for r, cells in enumerate(header):
+        if len(cells) != width:
+            raise DlcFormatError(f"{name}: row {r + 1}: {len(cells)} columns, expected {width} "
+                                 "(as the coords row)")
+    candidates = _parse_coords(name, header[-1], n_head)
+    level = {v: header[i][1:] for i, v in enumerate(variant)}
+    inds = level.get("individuals", [SINGLE_ANIMAL] * (width - 1))
+    parts = level["bodyparts"]
+    keys: list[tuple[str, str]] = []
+    slots: list[tuple[int, int]] = []  # (key index, candidate) per triplet
+    seen: set[tuple[str, str, int]] = set()
+    for t, cand in enumerate(candidates):
+        j = 3 * t
+        ind, part = inds[j], parts[j]
+        if inds[j:j + 3] != [ind] * 3 or parts[j:j + 3] != [part] * 3:
+            raise DlcFormatError(f"{name}: row {n_head - 1} column {j + 2}: the triplet's three "
+                                 f"columns name different individuals/bodyparts: "
+                                 f"{list(zip(inds[j:j + 3], parts[j:j + 3], strict=True))}")
+        if (ind, part, cand) in seen:
+            raise DlcFormatError(f"{name}: row {n_head - 1} column {j + 2}: duplicate "
+                                 f"(individual, bodypart) ({ind!r}, {part!r})"
+                                 + (f" candidate {cand + 1}" if cand else ""))
+        seen.add((ind, part, cand))
+        if (ind, part) not in keys:
+            keys.append((ind, part))
+        slots.append((keys.index((ind, part)), cand))
+
+    frames, data = _read_body(name, path, n_head, width)
+    n_frames, n_cand = len(frames), max(candidates) + 1
+    xy = np.full((n_frames, len(keys), n_cand, 2), np.nan)
+    lik = np.full((n_frames, len(keys), n_cand), np.nan)
+    trip = data.reshape(n_frames, -1, 3)
+    lik_all = trip[:, :, 2]
+    bad = (lik_all < 0) | (lik_all > 1)
+    if bad.any():
+        r, t = np.argwhere(bad)[0]
+        raise DlcFormatError(f"{name}: row {n_head + r + 1} column {3 * t + 4}: likelihood "
+                             f"outside [0, 1]: {lik_all[r, t]}")
+    zero = np.all(trip == 0.0, axis=2)
+    nan_xy = np.isnan(trip[:, :, :2]).any(axis=2)
+    nan_lik = np.isnan(lik_all) & ~nan_xy
+    low = ~nan_xy & ~zero & ~np.isnan(lik_all) & (lik_all < pcutoff)
+    if image_size is not None:
+        w, h = image_size
+        m = BOUNDS_MARGIN_PX
+        px, py = trip[:, :, 0], trip[:, :, 1]
+        out = ~nan_xy & ~zero & ((px < -m) | (px > w + m) | (py < -m) | (py > h + m))
+        if out.any():
+            r, t = np.argwhere(out)[0]
+            raise DlcFormatError(
+                f"{name}: row {n_head + r + 1} column {3 * t + 2}: coordinates "
+                f"({px[r, t]}, {py[r, t]}) outside the image [−{m:g}, {w}+{m:g}]×[−{m:g}, "
+                f"{h}+{m:g}] (calibration image_width/height)"
+            )
+    keep = ~(nan_xy | zero | nan_lik | low)
+    for t, (k, c) in enumerate(slots):
+        xy[:, k, c] = np.where(keep[:, t, None], trip[:, t, :2], np.nan)
+        lik[:, k, c] = np.where(keep[:, t], lik_all[:, t], np.nan)
+    counts = {
+        "nan_xy": int(nan_xy.sum()),
+        "nan_xy_likelihood_ge_cutoff": int((nan_xy & (lik_all >= pcutoff)).sum()),
+        "zero_triplet": int(zero.sum()),
+        "nan_likelihood": int(nan_lik.sum()),
+        "below_cutoff": int(low.sum()),
+    }
+    return DlcTable(name, frames, keys, xy, lik, counts)
+
+
+def _read_body(name: str, path: str | Path, n_head: int,
+               width: int) -> tuple[np.ndarray, FloatArray]:
+    """(frames (F,), values (F, width − 1)) of the data rows; empty cells are NaN."""
+    with open(path, encoding="utf-8", newline="") as handle:
+        lines = handle.read().splitlines()[n_head:]
+    # pandas pads a short row with NaN without a word: a truncated row must not pass as missing
+    for r, line in enumerate(lines):
+        if line.strip() and line.count(",") + 1 != width:
+            raise DlcFormatError(f"{name}: row {n_head + r + 1}: {line.count(',') + 1} columns, "
+                                 f"expected {width} (as the header)")
+    # fast path: the C parser reads clean numeric files directly; any oddity (a text cell)
+    # falls back to the string path, which names the offending cell
+    try:
+        fast = pd.read_csv(path, header=None, skiprows=n_head, na_values=[""],
+                           keep_default_na=False, dtype=np.float64, engine="c")
+        if fast.shape[1] == width:
+            idx = fast.iloc[:, 0].to_numpy()
+            if np.isfinite(idx).all() and (idx == np.round(idx)).all() and (idx >= 0).all():
+                frames = idx.astype(np.int64)
+                _check_increasing(name, n_head, frames)
+                return frames, fast.iloc[:, 1:].to_numpy(dtype=np.float64)
+    except (ValueError, pd.errors.ParserError):
+        pass
+    raw = pd.read_csv(path, header=None, skiprows=n_head, dtype=str, keep_default_na=False)
+    if raw.shape[1] != width:
+        raise DlcFormatError(f"{name}: data has {raw.shape[1]} columns, expected {width}")
+    index_cells = raw.iloc[:, 0].to_numpy(dtype=object)
+    ok = np.array([bool(re.fullmatch(r"\d+", str(c).strip())) for c in index_cells])
+    if not ok.all():
+        r = int(np.flatnonzero(~ok)[0])
+        raise DlcFormatError(f"{name}: row {n_head + r + 1} column 1: index not integer "
+                             f"(expected a frame number), got {index_cells[r]!r}")
+    frames = index_cells.astype(np.int64)
+    _check_increasing(name, n_head, frames)
+    values = raw.iloc[:, 1:].replace(r"^\s*$", "nan", regex=True)
+    numeric = values.apply(pd.to_numeric, errors="coerce").to_numpy(dtype=np.float64)
+    bad = np.isnan(numeric) & (values.to_numpy(dtype=str) != "nan")
+    if bad.any():
+        r, c = np.argwhere(bad)[0]
+        raise DlcFormatError(f"{name}: row {n_head + r + 1} column {c + 2}: expected a number "
+                             f"or an empty cell, got {values.iat[r, c]!r}")
+    return frames, numeric
+
+
+def _check_increasing(name: str, n_head: int, frames: np.ndarray) -> None:
+    steps = np.diff(frames)
+    if (steps <= 0).any():
+        r = int(np.flatnonzero(steps <= 0)[0]) + 1
+        raise DlcFormatError(f"{name}: row {n_head + r + 1} column 1: index not strictly "
+                             f"increasing (frame {frames[r]} after {frames[r - 1]})")
+
+
+def check_stereo_pair(left: DlcTable, right: DlcTable,
+                      allow_truncate: bool = False) -> tuple[DlcTable, DlcTable, int]:
+    """Same keypoints in both views, frame counts within 1 (or any with allow_truncate).
+
+    Returns both tables restricted to their common frames and the number of frames dropped.
+    """
+    if set(left.keys) != set(right.keys):
+        only_l = sorted(set(left.keys) - set(right.keys))
+        only_r = sorted(set(right.keys) - set(left.keys))
+        raise DlcFormatError(f"{left.path} / {right.path}: different individual/bodypart sets "
+                             f"in the left and right files (left only {only_l}, right only "
+                             f"{only_r})")
+    diff = abs(len(left.frames) - len(right.frames))
+    if diff > 1 and not allow_truncate:
+        raise DlcFormatError(f"{left.path} / {right.path}: left has {len(left.frames)} frames, "
+                             f"right {len(right.frames)}: expected a difference ≤ 1 "
+                             "(set allow_truncate to accept)")
+    common = np.intersect1d(left.frames, right.frames)
+    order = [right.keys.index(k) for k in left.keys]
+
+    def take(t: DlcTable, reorder: list[int] | None) -> DlcTable:
+        rows = np.searchsorted(t.frames, common)
+        xy, lik = t.xy[rows], t.likelihood[rows]
+        if reorder is not None:
+            xy, lik = xy[:, reorder], lik[:, reorder]
+        return DlcTable(t.path, common, list(left.keys), xy, lik, t.normalised)
+
+    dropped = len(left.frames) + len(right.frames) - 2 * len(common)
+    return take(left, None), take(right, order), dropped

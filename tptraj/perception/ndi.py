@@ -1,0 +1,251 @@
+"""NDI tracker readers (formats.md §4): the NDI Track CSV export (a) and the lab's LabVIEW
+`.txt` log (c).
+
+Both return a `ToolTrack` in scalar-last quaternions. Non-OK states, sentinel values
+(|v| > 1e20) and unseen tools (all zeros in the LabVIEW log) become gaps (`valid` false), never
+a pose. Rejects raise `NdiFormatError` naming file, row (1-based line), column and expectation.
+Row k of the file is camera frame k (docs/architecture.md §3): the tracker is logged at the
+camera's rate.
+"""
+
+from __future__ import annotations
+
+import csv
+import re
+from dataclasses import dataclass
+from datetime import datetime
+from pathlib import Path
+
+import numpy as np
+
+from tptraj.geometry import FloatArray, quat_from_scalar_first
+
+SENTINEL_ABS = 1e20
+QUAT_NORM_TOL = 1e-3
+KNOWN_STATES = frozenset({"OK", "Missing", "Too Few Markers", "Disabled",
+                          "Partially Out of Volume", "Out of Volume"})
+POSE_COLUMNS = ("Q0", "Qx", "Qy", "Qz", "Tx", "Ty", "Tz", "Error")
+
+
+class NdiFormatError(ValueError):
+    """A tracker file breaks a rule of formats.md §4."""
+
+
+@dataclass(frozen=True)
+class ToolTrack:
+    """One tool's poses, one entry per file row.
+
+    frame: (N,) tracker frame numbers; time: (N,) s (NaN when the file has none);
+    p: (N, 3) mm; q: (N, 4) scalar-last (identity where invalid); valid: (N,) bool;
+    error: (N,) RMS marker fit (mm, NaN where unknown); n_high_error: rows with Error > 1 mm.
+    """
+
+    path: str
+    tool: str
+    frame: np.ndarray
+    time: FloatArray
+    p: FloatArray
+    q: FloatArray
+    valid: np.ndarray
+    error: FloatArray
+    n_high_error: int
+
+
+def _check_pose(path: str, rows: np.ndarray, q_wxyz: FloatArray, pos: FloatArray,
+                valid: np.ndarray, col: str) -> tuple[FloatArray, np.ndarray]:
+    """Sentinels → invalid; zero or non-unit quaternions in valid rows → reject."""
+    sentinel = (np.abs(q_wxyz) > SENTINEL_ABS).any(axis=1) \
+        | (np.abs(pos) > SENTINEL_ABS).any(axis=1)
+    valid = valid & ~sentinel & np.isfinite(q_wxyz).all(axis=1) & np.isfinite(pos).all(axis=1)
+    norm = np.linalg.norm(q_wxyz, axis=1)
+    zero = valid & (norm == 0)
+    if zero.any():
+        r = int(np.flatnonzero(zero)[0])
+        raise NdiFormatError(f"{path}: row {rows[r]} column {col}: a zero quaternion in an OK "
+                             "row (expected a unit quaternion)")
+    off = valid & (np.abs(norm - 1) > QUAT_NORM_TOL)
+    if off.any():
+        r = int(np.flatnonzero(off)[0])
+        raise NdiFormatError(f"{path}: row {rows[r]} column {col}: quaternion norm "
+                             f"{norm[r]:.6f}, expected 1 ± {QUAT_NORM_TOL:g}")
+    q = np.tile([0.0, 0.0, 0.0, 1.0], (len(valid), 1))
+    q[valid] = quat_from_scalar_first(q_wxyz[valid] / norm[valid, None])
+    return q, valid
+
+
+def _check_order(path: str, rows: np.ndarray, frame: np.ndarray, time: FloatArray,
+                 frame_col: str, time_col: str) -> None:
+    step = np.diff(frame)
+    if (step <= 0).any():
+        r = int(np.flatnonzero(step <= 0)[0]) + 1
+        what = "duplicated" if step[r - 1] == 0 else "non-monotonic"
+        raise NdiFormatError(f"{path}: row {rows[r]} column {frame_col}: frame numbers "
+                             f"{what} ({frame[r]} after {frame[r - 1]}; expected increasing)")
+    dt = np.diff(time)
+    back = np.isfinite(dt) & (dt < 0)
+    if back.any():
+        r = int(np.flatnonzero(back)[0]) + 1
+        raise NdiFormatError(f"{path}: row {rows[r]} column {time_col}: timestamp goes "
+                             f"backwards ({time[r]} after {time[r - 1]})")
+
+
+def _float(path: str, row: int, col: str, cell: str) -> float:
+    try:
+        return float(cell) if cell.strip() else np.nan
+    except ValueError:
+        raise NdiFormatError(f"{path}: row {row} column {col}: expected a number, got "
+                             f"{cell!r}") from None
+
+
+def read_ndi_track_csv(path: str | Path, tool: str | None = None) -> ToolTrack:
+    """NDI Track CSV export (formats.md §4a). Columns are located by header name; each tool
+    block starts at a header cell beginning with 'Port'. `tool` picks the block whose port
+    label contains it (required when there are several tools)."""
+    p = str(path)
+    with open(path, encoding="utf-8-sig", newline="") as handle:
+        rows = [r for r in csv.reader(handle)]
+    if not rows:
+        raise NdiFormatError(f"{p}: row 1: empty file (expected an NDI Track header)")
+    header = [c.strip() for c in rows[0]]
+    if not header or header[0] != "Tools":
+        raise NdiFormatError(f"{p}: row 1 column 1: expected 'Tools', got "
+                             f"{header[0] if header else ''!r}")
+    starts = [i for i, c in enumerate(header) if c.lower().startswith("port")]
+    if not starts:
+        raise NdiFormatError(f"{p}: row 1: required column 'Port' missing (no tool block)")
+    blocks = []
+    for b, s in enumerate(starts):
+        end = starts[b + 1] if b + 1 < len(starts) else len(header)
+        names = header[s:end]
+        cols: dict[str, int] = {}
+        for name in ("Frame", "Time [sec]", "State", *POSE_COLUMNS):
+            if name in names:
+                # the first hit: the tool's own State, not a marker's
+                cols[name] = s + names.index(name)
+        for name in ("Frame", "State", *POSE_COLUMNS):
+            if name not in cols:
+                raise NdiFormatError(f"{p}: row 1: required column '{name}' missing in tool "
+                                     f"block {b + 1} (columns {s + 1}-{end})")
+        blocks.append((s, cols))
+    data = [(i + 1, r) for i, r in enumerate(rows[1:], start=1) if any(c.strip() for c in r)]
+    labels = [[r[s].strip() if s < len(r) else "" for s, _ in blocks] for _, r in data[:1]]
+    pick = 0
+    if tool is not None or len(blocks) > 1:
+        first = labels[0] if labels else [header[s] for s, _ in blocks]
+        hits = [b for b, label in enumerate(first) if tool is not None and tool in label]
+        if len(hits) != 1:
+            raise NdiFormatError(f"{p}: row 2: expected exactly one tool block whose port label "
+                                 f"contains {tool!r}, got labels {first}")
+        pick = hits[0]
+    s, cols = blocks[pick]
+    n = len(data)
+    line = np.array([r for r, _ in data], dtype=np.int64)
+    frame = np.zeros(n, np.int64)
+    time = np.full(n, np.nan)
+    vals = np.full((n, 8), np.nan)
+    valid = np.zeros(n, bool)
+    for i, (r, cells) in enumerate(data):
+        if len(cells) < len(header):
+            raise NdiFormatError(f"{p}: row {r}: {len(cells)} columns, expected {len(header)}")
+        try:
+            count = int(cells[0])
+        except ValueError:
+            raise NdiFormatError(f"{p}: row {r} column Tools: expected the tool count, got "
+                                 f"{cells[0]!r}") from None
+        if count != len(blocks):
+            raise NdiFormatError(f"{p}: row {r} column Tools: tool count {count} disagrees "
+                                 f"with the header's {len(blocks)} tool blocks")
+        state = cells[cols["State"]].strip()
+        if state not in KNOWN_STATES:
+            raise NdiFormatError(f"{p}: row {r} column State: unknown state {state!r}, expected "
+                                 f"one of {sorted(KNOWN_STATES)}")
+        try:
+            frame[i] = int(cells[cols["Frame"]])
+        except ValueError:
+            raise NdiFormatError(f"{p}: row {r} column Frame: expected an integer, got "
+                                 f"{cells[cols['Frame']]!r}") from None
+        if "Time [sec]" in cols:
+            time[i] = _float(p, r, "Time [sec]", cells[cols["Time [sec]"]])
+        valid[i] = state == "OK"
+        if valid[i]:
+            vals[i] = [_float(p, r, c, cells[cols[c]]) for c in POSE_COLUMNS]
+    _check_order(p, line, frame, time, "Frame", "Time [sec]")
+    q, valid = _check_pose(p, line, vals[:, :4], vals[:, 4:7], valid, "Q0")
+    pos = np.where(valid[:, None], vals[:, 4:7], np.nan)
+    err = np.where(valid, vals[:, 7], np.nan)
+    return ToolTrack(p, labels[0][pick] if labels else header[s], frame, time, pos, q, valid,
+                     err, int(np.sum(err > 1.0)))
+
+
+_LABVIEW_TOOL = re.compile(r"^Tool\s+(\d+)\s*:(.*)$")
+_LABVIEW_BOTH = "Both Rigid bodies out of volume?"
+
+
+def _labview_time(path: str, row: int, cell: str) -> float:
+    try:
+        return datetime.strptime(cell.strip(), "%Y-%m-%d-%H-%M-%S.%f").timestamp()
+    except ValueError:
+        raise NdiFormatError(f"{path}: row {row} column 2: expected a timestamp "
+                             f"YYYY-MM-DD-HH-MM-SS.ffffff, got {cell.strip()!r}") from None
+
+
+def read_labview_txt(path: str | Path, tool: str) -> ToolTrack:
+    """The lab's LabVIEW NDI log (formats.md §4c): 6 header lines, then
+    `Frame n, ts, Tool  1, tx,ty,tz,q0,qx,qy,qz, Tool 2, …` or `Frame n, ts, Both Rigid bodies
+    out of volume?`. `tool` is matched against the header's `Tool k :<rom path>` lines (e.g.
+    '8700449') or is the tool number ('1', '2')."""
+    p = str(path)
+    with open(path, encoding="utf-8", newline="") as handle:
+        lines = handle.read().splitlines()
+    roms: dict[int, str] = {}
+    for r, text in enumerate(lines[:2], start=1):
+        m = _LABVIEW_TOOL.match(text.strip())
+        if not m:
+            raise NdiFormatError(f"{p}: row {r}: expected 'Tool {r} :<rom file>', got "
+                                 f"{text.strip()!r:.60}")
+        roms[int(m.group(1))] = m.group(2).strip()
+    if len(lines) < 6 or not lines[4].startswith("Measurement Completed") or lines[5].strip():
+        raise NdiFormatError(f"{p}: rows 1-6: expected the 6-line LabVIEW header ending with "
+                             "'Measurement Completed …' and a blank line")
+    hits = [k for k, rom in roms.items() if tool == str(k) or tool in rom]
+    if len(hits) != 1:
+        raise NdiFormatError(f"{p}: rows 1-2: expected exactly one tool matching {tool!r}, "
+                             f"got {roms}")
+    k = hits[0]
+    data = [(r, t) for r, t in enumerate(lines[6:], start=7) if t.strip()]
+    n = len(data)
+    line = np.array([r for r, _ in data], dtype=np.int64)
+    frame = np.zeros(n, np.int64)
+    time = np.zeros(n)
+    vals = np.zeros((n, 7))
+    valid = np.zeros(n, bool)
+    for i, (r, text) in enumerate(data):
+        cells = [c.strip() for c in text.split(",")]
+        m = re.fullmatch(r"Frame\s+(\d+)", cells[0])
+        if not m or len(cells) < 3:
+            raise NdiFormatError(f"{p}: row {r} column 1: expected 'Frame <n>, <timestamp>, …', "
+                                 f"got {text.strip()!r:.60}")
+        frame[i] = int(m.group(1))
+        time[i] = _labview_time(p, r, cells[1])
+        if len(cells) == 3 and cells[2] == _LABVIEW_BOTH:
+            continue
+        if len(cells) != 18 or not re.fullmatch(r"Tool\s+1", cells[2]) \
+                or not re.fullmatch(r"Tool\s+2", cells[10]):
+            raise NdiFormatError(f"{p}: row {r}: expected 18 fields 'Frame, ts, Tool 1, 7 "
+                                 f"values, Tool 2, 7 values' or '{_LABVIEW_BOTH}', got "
+                                 f"{len(cells)} fields")
+        first = 3 if k == 1 else 11
+        vals[i] = [_float(p, r, str(first + j + 1), cells[first + j]) for j in range(7)]
+        # an unseen tool is written as all zeros
+        valid[i] = bool(np.any(vals[i] != 0))
+    _check_order(p, line, frame, time, "1", "2")
+    q, valid = _check_pose(p, line, vals[:, 3:7], vals[:, :3], valid, str(3 + (k - 1) * 8 + 4))
+    pos = np.where(valid[:, None], vals[:, :3], np.nan)
+    return ToolTrack(p, roms[k], frame, time, pos, q, valid, np.full(n, np.nan), 0)
+
+
+def read_tracker(path: str | Path, tool: str) -> ToolTrack:
+    """Dispatch on the file type: `.txt` → LabVIEW log, otherwise NDI Track CSV."""
+    if Path(path).suffix.lower() == ".txt":
+        return read_labview_txt(path, tool)
+    return read_ndi_track_csv(path, tool)

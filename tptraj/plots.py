@@ -1,0 +1,129 @@
+"""Evaluation figures (matplotlib, Agg backend); functions return Figures, the stage saves them.
+
+- `prediction_figure`: predicted vs ground-truth x, y, z over steps for a few test demos of
+  one task, one row per model (thesis Fig. 4.3–4.5).
+- `correlation_figure`: gripper position vs each object's initial position at the grasp step
+  and at the goal step (thesis Fig. 4.1–4.2), with Pearson r per axis. The grasp step of an
+  object is the step where the demos' median gripper–object distance is smallest (no grasp
+  annotation exists); the goal step is the last step.
+- `ade_figure`: per-model ADE bars (± std) for every task.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+from matplotlib.figure import Figure
+
+from tptraj.data import DemoSet
+
+XYZ = ["x", "y", "z"]
+
+
+def prediction_figure(predictions: pd.DataFrame, truth: DemoSet, task: str,
+                      demo_ids: list[str]) -> Figure:
+    """predictions: rows of every model (column `model`), world mm; truth: world DemoSet."""
+    assert truth.trajectories is not None
+    models = list(dict.fromkeys(predictions["model"]))
+    fig, axes = plt.subplots(len(models), 3, figsize=(11, 2.2 * len(models) + 0.6),
+                             squeeze=False, sharex=True)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    true = truth.trajectories[truth.trajectories["demo_id"].isin(demo_ids)]
+    for r, name in enumerate(models):
+        pred = predictions[(predictions["model"] == name) & predictions["demo_id"].isin(demo_ids)]
+        for c, axis in enumerate(XYZ):
+            ax = axes[r, c]
+            for i, demo in enumerate(demo_ids):
+                col = colours[i % len(colours)]
+                t = true[true["demo_id"] == demo]
+                p = pred[pred["demo_id"] == demo]
+                ax.plot(t["step"], t[axis], color=col, lw=1.5, label=f"{demo} truth")
+                ax.plot(p["step"], p[axis], color=col, lw=1.2, ls="--", label=f"{demo} pred")
+            if r == 0:
+                ax.set_title(f"{axis} (mm)")
+            if c == 0:
+                ax.set_ylabel(name)
+    for ax in axes[-1]:
+        ax.set_xlabel("step")
+    axes[0, 0].legend(fontsize=6, loc="best")
+    fig.suptitle(f"{task}: prediction (dashed) vs ground truth (solid), test demos")
+    fig.tight_layout()
+    return fig
+
+
+def key_steps(demos: DemoSet, individual: str) -> tuple[int, int]:
+    """(grasp step, goal step) of an object in the demos of one task (see module doc)."""
+    assert demos.trajectories is not None
+    poses = demos.trajectory_array()
+    obj = demos.scenes[demos.scenes["individual"] == individual].set_index("demo_id")
+    centres = obj.loc[demos.demo_ids, XYZ].to_numpy(np.float64)  # (N, 3)
+    dist = np.linalg.norm(poses[:, :, :3] - centres[:, None, :], axis=-1)  # (N, T)
+    return int(np.argmin(np.median(dist, axis=0))), poses.shape[1] - 1
+
+
+def correlation_figure(demos: DemoSet, task: str) -> Figure:
+    """Scatter of gripper vs object coordinates at grasp and goal steps, per object and axis."""
+    sub = demos.task(task)
+    objects = sorted(set.intersection(*sub.scenes.groupby("demo_id")["individual"]
+                                      .apply(set).tolist()))
+    poses = sub.trajectory_array()
+    rows = [(o, kind) for o in objects for kind in ("grasp", "goal")]
+    fig, axes = plt.subplots(len(rows), 3, figsize=(10, 2.6 * len(rows) + 0.6), squeeze=False)
+    for r, (obj, kind) in enumerate(rows):
+        grasp, goal = key_steps(sub, obj)
+        step = grasp if kind == "grasp" else goal
+        table = sub.scenes[sub.scenes["individual"] == obj].set_index("demo_id")
+        centres = table.loc[sub.demo_ids, XYZ].to_numpy(np.float64)
+        for c, axis in enumerate(XYZ):
+            ax = axes[r, c]
+            o, g = centres[:, c], poses[:, step, c]
+            ax.scatter(o, g, s=10)
+            corr = np.corrcoef(o, g)[0, 1] if np.std(o) > 0 and np.std(g) > 0 else np.nan
+            r_text = f"r = {corr:.2f}" if np.isfinite(corr) else "r n/a (constant)"
+            ax.set_title(f"{obj} {axis}, {kind} step {step}: {r_text}", fontsize=8)
+            ax.set_xlabel(f"object {axis} (mm)", fontsize=7)
+            ax.set_ylabel(f"gripper {axis} (mm)", fontsize=7)
+    fig.suptitle(f"{task}: gripper vs object position ({len(sub)} demos)")
+    fig.tight_layout()
+    return fig
+
+
+def ade_figure(table: pd.DataFrame) -> Figure:
+    """Grouped bars: x = task (and "all"), one bar per model, error bars = std over demos.
+    table: `tptraj.metrics.ade_table` output."""
+    tasks = list(dict.fromkeys(table["task"]))
+    models = list(dict.fromkeys(table["model"]))
+    fig, ax = plt.subplots(figsize=(max(6.0, 1.4 * len(tasks) * max(len(models), 1) / 3), 4))
+    width = 0.8 / max(len(models), 1)
+    x = np.arange(len(tasks))
+    for i, name in enumerate(models):
+        sub = table[table["model"] == name].set_index("task").reindex(tasks)
+        ax.bar(x + i * width - 0.4 + width / 2, sub["ade_mm"], width,
+               yerr=sub["ade_mm_std"], label=name, capsize=2)
+    ax.set_xticks(x, tasks)
+    ax.set_ylabel("ADE (mm)")
+    ax.set_title("test ADE per model and task (± std over demos)")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    return fig
+
+
+def evaluation_figures(predictions: pd.DataFrame, truth_test: DemoSet, all_demos: DemoSet,
+                       table: pd.DataFrame, n_demos: int,
+                       rng: np.random.Generator) -> dict[str, Any]:
+    """Every evaluation figure by file name: predictions_<task>.png (n_demos random test
+    demos), correlation_<task>.png (all aligned demos), ade.png."""
+    out: dict[str, Any] = {"ade.png": ade_figure(table)}
+    for task in truth_test.tasks:
+        ids = truth_test.task(task).demo_ids
+        pick = sorted(rng.choice(ids, size=min(n_demos, len(ids)), replace=False).tolist())
+        out[f"predictions_{task}.png"] = prediction_figure(predictions, truth_test, task, pick)
+    for task in all_demos.tasks:
+        out[f"correlation_{task}.png"] = correlation_figure(all_demos, task)
+    return out
