@@ -18,7 +18,9 @@ scene:
 
 # Hyperparameters per model; `train@<model>` (dvc.yaml foreach) refits only the model whose entry changed.
 models:
-  tp_transformer: {preset: default}  # schemas/params/transformer.py; preset thesis = §3.4.4
+  # schemas/params/transformer.py; `preset: thesis` = thesis §3.4.4. Epochs sized so the whole
+  # default DAG stays under 10 min on 2 cores (one epoch = 891 augmented demos, ~7 s).
+  tp_transformer: {preset: default, max_epochs: 50, batch_size: 32, warmup_epochs: 2, patience: 50}
   tpgmm: {}
   kmp: {}
   tppromp: {}

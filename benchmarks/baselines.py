@@ -63,14 +63,27 @@ def from_truth(truth: Path, seed: int) -> DemoSet:
             out[:, 3:] = quat_normalise(out[:, 3:])
             poses_by_demo[demo] = out
             split = "train" if rank < n_train else "val" if rank < n_train + n_val else "test"
-            index.append({"demo_id": demo, "task": task, "n_steps": steps, "split": split,
-                          "source": "simulate", "source_demo": demo, "has_orientation": True})
+            index.append(
+                {
+                    "demo_id": demo,
+                    "task": task,
+                    "n_steps": steps,
+                    "split": split,
+                    "source": "simulate",
+                    "source_demo": demo,
+                    "has_orientation": True,
+                }
+            )
     idx = pd.DataFrame(index)
-    scenes = objects[objects["demo_id"].isin(idx["demo_id"])].drop(
-        columns=["first_moving_frame"]).assign(has_orientation=True, fit_rms_mm=0.0,
-                                               n_markers=0, n_frames=0)
-    trajectories = pd.concat([trajectories_frame([d], poses_by_demo[d][None], 12.5)
-                              for d in idx["demo_id"]], ignore_index=True)
+    scenes = (
+        objects[objects["demo_id"].isin(idx["demo_id"])]
+        .drop(columns=["first_moving_frame"])
+        .assign(has_orientation=True, fit_rms_mm=0.0, n_markers=0, n_frames=0)
+    )
+    trajectories = pd.concat(
+        [trajectories_frame([d], poses_by_demo[d][None], 12.5) for d in idx["demo_id"]],
+        ignore_index=True,
+    )
     return DemoSet(idx, scenes.reset_index(drop=True), trajectories)
 
 
@@ -90,8 +103,10 @@ def main() -> None:
     stats = fit_stats(train_w.trajectories)
     train, val = train_w.to_normalised(stats), world.split("val").to_normalised(stats)
     test = world.split("test")
-    print(f"data: {source}; {len(train)} train / {len(val)} val / {len(test)} test demos, "
-          f"tasks {world.tasks}")
+    print(
+        f"data: {source}; {len(train)} train / {len(val)} val / {len(test)} test demos, "
+        f"tasks {world.tasks}"
+    )
 
     for name in MODELS:  # import every model module before any clock starts
         get_model_class(name)
@@ -112,13 +127,23 @@ def main() -> None:
         cells = []
         for task, s in times[name]["tasks"].items():
             goal = GOALS_S.get(name)
-            speed.setdefault(name, {})[task] = {"fit_s": s, "goal_s": goal,
-                                                "vs_mean": s / ref[task]}
+            speed.setdefault(name, {})[task] = {
+                "fit_s": s,
+                "goal_s": goal,
+                "vs_mean": s / ref[task],
+            }
             g = "" if goal is None else f" {s / goal:.2f}× goal"
             cells.append(f"{task} {s:.3f}s{g} | {s / ref[task]:.1f}× mean")
         print(f"  {name:<11}" + "; ".join(cells))
-    io.write_json({"source": source, "metrics": metrics, "fit": speed,
-                   "openblas_threads": os.environ.get("OPENBLAS_NUM_THREADS")}, args.out)
+    io.write_json(
+        {
+            "source": source,
+            "metrics": metrics,
+            "fit": speed,
+            "openblas_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
+        },
+        args.out,
+    )
     print(f"-> {args.out}")
 
 

@@ -73,16 +73,22 @@ def main() -> None:
     warm_ms = 1e3 * (time.perf_counter() - t0)
     fast = best_ms(dtw, pairs, args.repeats)
     slow = best_ms(dtw_numpy, pairs, max(1, args.repeats // 3))
-    for (a, b), (c1, i1, j1), (c2, i2, j2) in zip(pairs, run_all(dtw, pairs),
-                                                  run_all(dtw_numpy, pairs), strict=True):
-        assert np.isclose(c1, c2) and np.array_equal(i1, i2) and np.array_equal(j1, j2), \
+    for (a, b), (c1, i1, j1), (c2, i2, j2) in zip(
+        pairs, run_all(dtw, pairs), run_all(dtw_numpy, pairs), strict=True
+    ):
+        assert np.isclose(c1, c2) and np.array_equal(i1, i2) and np.array_equal(j1, j2), (
             f"numba and numpy disagree on a pair of lengths {len(a)}, {len(b)}"
+        )
     lengths = [len(b) for _, b in pairs]
-    print(f"{len(pairs)} demos, lengths {min(lengths)}–{max(lengths)} steps, "
-          f"{cells / 1e6:.2f} M grid cells")
+    print(
+        f"{len(pairs)} demos, lengths {min(lengths)}–{max(lengths)} steps, "
+        f"{cells / 1e6:.2f} M grid cells"
+    )
     print(f"first call (JIT compile / cache load): {warm_ms:8.1f} ms")
-    print(f"numba  dtw      (best of {args.repeats}): {fast:8.2f} ms  "
-          f"({1e6 * fast / cells:.2f} ns/cell)")
+    print(
+        f"numba  dtw      (best of {args.repeats}): {fast:8.2f} ms  "
+        f"({1e6 * fast / cells:.2f} ns/cell)"
+    )
     print(f"numpy  dtw_numpy (best of {max(1, args.repeats // 3)}): {slow:8.2f} ms")
     print(f"speed-up numba / numpy: {slow / fast:6.1f}x")
     print(f"goal ≤ {GOAL_MS:.0f} ms for the 90 demos: {'met' if fast <= GOAL_MS else 'NOT met'}")

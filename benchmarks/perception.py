@@ -65,8 +65,9 @@ def main() -> None:
     clock = {}
     t0 = time.perf_counter()
     session = read_session(args.raw)
-    pairs = {d.demo_id: read_stereo_pair(args.raw, d, session.calibration, tp)
-             for d in session.demos}
+    pairs = {
+        d.demo_id: read_stereo_pair(args.raw, d, session.calibration, tp) for d in session.demos
+    }
     clock["read DLC CSVs"] = time.perf_counter() - t0
     t = time.perf_counter()
     markers, tri_report = triangulate_demos(pairs, session.calibration, tp)
@@ -80,12 +81,16 @@ def main() -> None:
     total = time.perf_counter() - t0
     n_kp = sum(tri_report["totals"].values())
     n_frames = sum(len(p.left.frames) for p in pairs.values())
-    print(f"\n{len(session.demos)} demos, {n_frames} frames, {n_kp} keypoint entries, "
-          f"{len(markers)} markers, {len(traj)} trajectory rows")
+    print(
+        f"\n{len(session.demos)} demos, {n_frames} frames, {n_kp} keypoint entries, "
+        f"{len(markers)} markers, {len(traj)} trajectory rows"
+    )
     for name, sec in clock.items():
         print(f"  {name:<14} {sec:6.2f} s")
-    print(f"  {'total':<14} {total:6.2f} s  ({n_kp / total:,.0f} keypoints/s; goal ≤ 10 s: "
-          f"{'met' if total <= 10 else 'NOT met'})")
+    print(
+        f"  {'total':<14} {total:6.2f} s  ({n_kp / total:,.0f} keypoints/s; goal ≤ 10 s: "
+        f"{'met' if total <= 10 else 'NOT met'})"
+    )
 
     # reference: the same work with Python loops, on a few demos, scaled per item
     ids = [d.demo_id for d in session.demos[: args.reference_demos]]
@@ -124,25 +129,33 @@ def main() -> None:
     loop_fit = (time.perf_counter() - t) / max(n_fits, 1)
     n_all_fits = sum(len(tracks[d.demo_id].valid) * len(d.individuals) for d in session.demos)
     vec_fit = clock["fit_poses"] / n_all_fits
-    print(f"\nreference loops ({len(ids)} demos): triangulation {loop_tri * 1e6:.1f} µs/keypoint "
-          f"vs {vec_tri * 1e6:.2f} vectorised (×{loop_tri / vec_tri:.0f}); rigid fit "
-          f"{loop_fit * 1e6:.0f} µs/frame (without leave-one-out) vs {vec_fit * 1e6:.1f} "
-          f"vectorised with leave-one-out (×{loop_fit / vec_fit:.1f})")
+    print(
+        f"\nreference loops ({len(ids)} demos): triangulation {loop_tri * 1e6:.1f} µs/keypoint "
+        f"vs {vec_tri * 1e6:.2f} vectorised (×{loop_tri / vec_tri:.0f}); rigid fit "
+        f"{loop_fit * 1e6:.0f} µs/frame (without leave-one-out) vs {vec_fit * 1e6:.1f} "
+        f"vectorised with leave-one-out (×{loop_fit / vec_fit:.1f})"
+    )
 
     if args.truth is not None and (args.truth / "markers.parquet").exists():
         mk = qc.marker_errors(markers, pd.read_parquet(args.truth / "markers.parquet"))
         calib_f = float(calib.K1[0, 0])
-        sigma = qc.depth_sigma_mm(mk["z_true"].to_numpy(), calib_f,
-                                  float(np.linalg.norm(calib.T)), sim.dlc.pixel_noise_px)
+        sigma = qc.depth_sigma_mm(
+            mk["z_true"].to_numpy(), calib_f, float(np.linalg.norm(calib.T)), sim.dlc.pixel_noise_px
+        )
         td = pd.read_parquet(args.truth / "demos.parquet")
         stats = qc.summary(
-            mk, qc.object_errors(scenes, pd.read_parquet(args.truth / "objects.parquet"), "y"),
+            mk,
+            qc.object_errors(scenes, pd.read_parquet(args.truth / "objects.parquet"), "y"),
             qc.gripper_errors(traj, pd.read_parquet(args.truth / "trajectories.parquet")),
-            set(td.loc[td["faulty"], "demo_id"]), sigma)
+            set(td.loc[td["faulty"], "demo_id"]),
+            sigma,
+        )
         print("\naccuracy vs truth (targets: objects ≤ 5 mm and ≤ 5° yaw median; gripper ≤ 1 mm):")
         print(json.dumps({k: round(v, 3) for k, v in stats.items()}, indent=1))
-        print(f"flagged {len(report['flagged'])}, dropped {len(report['dropped'])}, rejected "
-              f"points { {k: v for k, v in tri_report['totals'].items() if k != 'ok'} }")
+        print(
+            f"flagged {len(report['flagged'])}, dropped {len(report['dropped'])}, rejected "
+            f"points { {k: v for k, v in tri_report['totals'].items() if k != 'ok'} }"
+        )
     if tmp is not None:
         tmp.cleanup()
 

@@ -25,6 +25,8 @@ torch 2.13, budgets shortened to 60 s (default) vs 360 s (thesis), same 6x ratio
 
 The default passed the thesis preset's best (82.3 mm) after 31 s: mini-batches of 15 give
 6 updates per epoch at 1/5 of the thesis epoch's cost (its 2048-wide feed-forward dominates).
+A default-only 300 s run under lighter load: 0.71 s/epoch, all 400 epochs in 283 s, best val
+ADE 8.7 mm. Not yet measured: the thesis preset for the full 1800 s.
 """
 
 from __future__ import annotations
@@ -51,24 +53,32 @@ def load_data(args: argparse.Namespace) -> tuple[DemoSet, DemoSet, str]:
     if (norm / "stats.json").exists():
         stats = NormStats.from_json(io.read_json(norm / "stats.json"))
         normalised = DemoSet.read(norm, stats)
-        train = DemoSet.read(aug, stats).split("train") if (aug / "index.parquet").exists() \
+        train = (
+            DemoSet.read(aug, stats).split("train")
+            if (aug / "index.parquet").exists()
             else normalised.split("train")
+        )
         return train, normalised.split("val"), f"{aug} + {norm}"
     from tests.test_transformer import synthetic_demos
 
     rng = np.random.default_rng(0)
-    per_task, lengths = (10, {"pick": 60, "stack": 75}) if args.quick else \
-        (45, {"pick": 120, "stack": 150})
+    per_task, lengths = (
+        (10, {"pick": 60, "stack": 75}) if args.quick else (45, {"pick": 120, "stack": 150})
+    )
     train_w = synthetic_demos(per_task, rng, "train", prefix="t", lengths=lengths)
     val_w = synthetic_demos(max(3, per_task // 5), rng, "val", prefix="v", lengths=lengths)
     assert train_w.trajectories is not None
     stats = fit_stats(train_w.trajectories)
-    return train_w.to_normalised(stats), val_w.to_normalised(stats), \
-        f"synthetic ({len(train_w)} train demos, steps {lengths})"
+    return (
+        train_w.to_normalised(stats),
+        val_w.to_normalised(stats),
+        f"synthetic ({len(train_w)} train demos, steps {lengths})",
+    )
 
 
-def train_preset(preset: str, budget_s: float, train: DemoSet, val: DemoSet,
-                 seed: int) -> tuple[TPTransformer, list[dict[str, float | None]]]:
+def train_preset(
+    preset: str, budget_s: float, train: DemoSet, val: DemoSet, seed: int
+) -> tuple[TPTransformer, list[dict[str, float | None]]]:
     # the budget decides when to stop; patience is lifted so early stopping does not
     params = TransformerParams(preset=preset, time_budget_s=budget_s)  # type: ignore[arg-type]
     params = params.model_copy(update={"patience": params.max_epochs})
@@ -95,18 +105,25 @@ def latency(model: TPTransformer, val: DemoSet, n_batch: int) -> dict[str, float
             net_times.append(time.perf_counter() - t0)
     # a large request: the validation scenes repeated under new ids
     reps = int(np.ceil(n_batch / len(world)))
-    index = pd.concat([world.index.assign(demo_id=world.index["demo_id"] + f"_{r}")
-                       for r in range(reps)], ignore_index=True).iloc[:n_batch]
-    scenes = pd.concat([world.scenes.assign(demo_id=world.scenes["demo_id"] + f"_{r}")
-                        for r in range(reps)], ignore_index=True)
+    index = pd.concat(
+        [world.index.assign(demo_id=world.index["demo_id"] + f"_{r}") for r in range(reps)],
+        ignore_index=True,
+    ).iloc[:n_batch]
+    scenes = pd.concat(
+        [world.scenes.assign(demo_id=world.scenes["demo_id"] + f"_{r}") for r in range(reps)],
+        ignore_index=True,
+    )
     scenes = scenes[scenes["demo_id"].isin(set(index["demo_id"]))]
     big = DemoSet(index, scenes)
     t0 = time.perf_counter()
     model.predict(big)
     batched = time.perf_counter() - t0
-    return {"single_predict_ms": 1e3 * float(np.median(times)),
-            "single_network_ms": 1e3 * float(np.median(net_times)),
-            "batched_traj_per_s": n_batch / batched, "batched_n": n_batch}
+    return {
+        "single_predict_ms": 1e3 * float(np.median(times)),
+        "single_network_ms": 1e3 * float(np.median(net_times)),
+        "batched_traj_per_s": n_batch / batched,
+        "batched_n": n_batch,
+    }
 
 
 def first_time_below(history: list[dict[str, float | None]], target: float) -> float | None:
@@ -131,8 +148,7 @@ def main() -> None:
         args.budget_default, args.budget_thesis = 30.0, 60.0
     torch.set_num_threads(args.threads)
     train, val, source = load_data(args)
-    print(f"data: {source}; {len(train)} train / {len(val)} val demos; "
-          f"{args.threads} threads")
+    print(f"data: {source}; {len(train)} train / {len(val)} val demos; {args.threads} threads")
 
     results: dict[str, dict[str, object]] = {}
     curves = {}
@@ -140,32 +156,48 @@ def main() -> None:
         model, hist = train_preset(preset, budget, train, val, args.seed)
         ades = [h["val_ade_mm"] for h in hist if h["val_ade_mm"] is not None]
         lat = latency(model, val, 500 if args.quick else 5000)
-        results[preset] = {"budget_s": budget, "epochs": len(hist),
-                           "s_per_epoch": float(hist[-1]["time_s"] or 0) / len(hist),
-                           "best_val_ade_mm": min(ades), "final_val_ade_mm": ades[-1],
-                           "parameters": count_parameters(model.net_), **lat}
+        results[preset] = {
+            "budget_s": budget,
+            "epochs": len(hist),
+            "s_per_epoch": float(hist[-1]["time_s"] or 0) / len(hist),
+            "best_val_ade_mm": min(ades),
+            "final_val_ade_mm": ades[-1],
+            "parameters": count_parameters(model.net_),
+            **lat,
+        }
         curves[preset] = hist
         print(f"{preset:8s} {results[preset]}")
 
     target = float(results["thesis"]["best_val_ade_mm"])  # type: ignore[arg-type]
     reach = first_time_below(curves["default"], target)
-    ratio = float(results["thesis"]["s_per_epoch"]) / float(  # type: ignore[arg-type]
-        results["default"]["s_per_epoch"])  # type: ignore[arg-type]
+    thesis_epoch = float(results["thesis"]["s_per_epoch"])  # type: ignore[arg-type]
+    default_epoch = float(results["default"]["s_per_epoch"])  # type: ignore[arg-type]
+    ratio = thesis_epoch / default_epoch
     verdict = float(results["default"]["best_val_ade_mm"]) <= target  # type: ignore[arg-type]
-    summary = {"data": source, "threads": args.threads, "presets": results,
-               "target_val_ade_mm": target, "default_time_to_target_s": reach,
-               "thesis_over_default_s_per_epoch": ratio, "goal_met": verdict}
+    summary = {
+        "data": source,
+        "threads": args.threads,
+        "presets": results,
+        "target_val_ade_mm": target,
+        "default_time_to_target_s": reach,
+        "thesis_over_default_s_per_epoch": ratio,
+        "goal_met": verdict,
+    }
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     io.write_json(summary, out.with_suffix(".json"))
     plot(curves, target, out.with_suffix(".png"))
     print(json.dumps({k: v for k, v in summary.items() if k != "presets"}, indent=1))
-    print("\n| preset | budget s | epochs | s/epoch | best val ADE mm | 1-traj predict ms | "
-          "network ms | batched traj/s |\n|---|---|---|---|---|---|---|---|")
+    print(
+        "\n| preset | budget s | epochs | s/epoch | best val ADE mm | 1-traj predict ms | "
+        "network ms | batched traj/s |\n|---|---|---|---|---|---|---|---|"
+    )
     for preset, r in results.items():
-        print(f"| {preset} | {r['budget_s']:.0f} | {r['epochs']} | {r['s_per_epoch']:.3f} | "
-              f"{r['best_val_ade_mm']:.2f} | {r['single_predict_ms']:.2f} | "
-              f"{r['single_network_ms']:.2f} | {r['batched_traj_per_s']:.0f} |")
+        print(
+            f"| {preset} | {r['budget_s']:.0f} | {r['epochs']} | {r['s_per_epoch']:.3f} | "
+            f"{r['best_val_ade_mm']:.2f} | {r['single_predict_ms']:.2f} | "
+            f"{r['single_network_ms']:.2f} | {r['batched_traj_per_s']:.0f} |"
+        )
 
 
 def plot(curves: dict[str, list[dict[str, float | None]]], target: float, path: Path) -> None:
@@ -180,8 +212,12 @@ def plot(curves: dict[str, list[dict[str, float | None]]], target: float, path: 
         v = [float(h["val_ade_mm"] or 0) for h in hist if h["val_ade_mm"] is not None]
         ax.plot(t, v, label=preset)
     ax.axhline(target, color="grey", ls="--", lw=0.8, label="thesis preset's best")
-    ax.set(xlabel="wall time (s)", ylabel="validation ADE (mm)", yscale="log",
-           title="TP-Transformer: thesis preset vs CPU default")
+    ax.set(
+        xlabel="wall time (s)",
+        ylabel="validation ADE (mm)",
+        yscale="log",
+        title="TP-Transformer: thesis preset vs CPU default",
+    )
     ax.legend()
     fig.tight_layout()
     fig.savefig(path, dpi=120)

@@ -59,8 +59,10 @@ class FilterReport(_Strict):
     @model_validator(mode="after")
     def _counts_add_up(self) -> FilterReport:
         if self.n_input != self.n_kept + self.n_dropped or self.n_dropped != len(self.dropped):
-            raise ValueError(f"filter report: n_input {self.n_input} != n_kept {self.n_kept} + "
-                             f"n_dropped {self.n_dropped} (listed: {len(self.dropped)})")
+            raise ValueError(
+                f"filter report: n_input {self.n_input} != n_kept {self.n_kept} + "
+                f"n_dropped {self.n_dropped} (listed: {len(self.dropped)})"
+            )
         if sum(self.dropped_by_reason.values()) != self.n_dropped:
             raise ValueError("filter report: dropped_by_reason does not add up to n_dropped")
         if self.splits.train + self.splits.val + self.splits.test != self.n_kept:
@@ -117,10 +119,15 @@ class AlignReport(_Strict):
 
     @model_validator(mode="after")
     def _counts_add_up(self) -> AlignReport:
-        if (self.n_input != self.n_aligned + self.n_dropped or self.n_aligned != len(self.demos)
-                or self.n_dropped != len(self.dropped)):
-            raise ValueError(f"align report: n_input {self.n_input} != n_aligned "
-                             f"{self.n_aligned} + n_dropped {self.n_dropped}")
+        if (
+            self.n_input != self.n_aligned + self.n_dropped
+            or self.n_aligned != len(self.demos)
+            or self.n_dropped != len(self.dropped)
+        ):
+            raise ValueError(
+                f"align report: n_input {self.n_input} != n_aligned "
+                f"{self.n_aligned} + n_dropped {self.n_dropped}"
+            )
         return self
 
 

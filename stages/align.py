@@ -24,9 +24,11 @@ def main() -> None:
     checked = AlignReport.model_validate(report)
     aligned.write(paths.aligned)
     io.write_json(checked.model_dump(mode="json"), Path(paths.reports) / "align.json")
-    print(f"align: {report['n_aligned']} of {report['n_input']} demos aligned, "
-          f"{report['n_dropped']} dropped; references "
-          f"{ {t: v['reference'] for t, v in report['tasks'].items()} }")
+    print(
+        f"align: {report['n_aligned']} of {report['n_input']} demos aligned, "
+        f"{report['n_dropped']} dropped; references "
+        f"{ {t: v['reference'] for t, v in report['tasks'].items()} }"
+    )
 
 
 if __name__ == "__main__":

@@ -46,8 +46,10 @@ def main() -> None:
     for name in names:
         directory = models_dir / name
         if not (directory / "config.json").exists():
-            raise FileNotFoundError(f"{directory}/config.json: model {name!r} of params "
-                                    "'models' has not been trained (run train@" + name + ")")
+            raise FileNotFoundError(
+                f"{directory}/config.json: model {name!r} of params "
+                "'models' has not been trained (run train@" + name + ")"
+            )
         models[name] = get_model_class(name).load(directory)
         times[name] = fit_times(models_dir, name, models[name])
 
@@ -63,13 +65,15 @@ def main() -> None:
     validate_frame(table, AdeRow, "ade.csv")
 
     out = Path(paths.eval)
-    io.write_table(predictions[list(PredictionRow.model_fields)], PredictionRow,
-                   out / "predictions.parquet")
+    io.write_table(
+        predictions[list(PredictionRow.model_fields)], PredictionRow, out / "predictions.parquet"
+    )
     io.write_json(metrics, out / "metrics.json")
     with io.atomic_open(out / "ade.csv", "w", encoding="utf-8", newline="") as handle:
         table.to_csv(handle, index=False, float_format="%.4f")
-    figures = evaluation_figures(predictions, truth, aligned, table, params.n_plot_demos,
-                                 np.random.default_rng(params.seed))
+    figures = evaluation_figures(
+        predictions, truth, aligned, table, params.n_plot_demos, np.random.default_rng(params.seed)
+    )
     (out / "plots").mkdir(parents=True, exist_ok=True)
     for filename, fig in figures.items():
         with io.atomic_path(out / "plots" / filename, ".png") as tmp:

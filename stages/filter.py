@@ -24,15 +24,20 @@ def main() -> None:
     params = io.load_params("filter", FilterParams)
     demos = DemoSet.read(paths.demos)
     perception = Path(paths.reports) / "perception.json"
-    flagged = flagged_from_report(io.read_json(perception) if perception.exists() else None,
-                                  str(perception))
+    flagged = flagged_from_report(
+        io.read_json(perception) if perception.exists() else None, str(perception)
+    )
     kept, report = filter_demos(demos, flagged, params, np.random.default_rng(params.seed))
     checked = FilterReport.model_validate(report)
     kept.write(paths.filtered)
-    io.write_json(checked.model_dump(mode="json", by_alias=True, exclude_none=True),
-                  Path(paths.reports) / "filter.json")
-    print(f"filter: kept {report['n_kept']} of {report['n_input']} demos "
-          f"({report['dropped_by_reason']}), splits {report['splits']}")
+    io.write_json(
+        checked.model_dump(mode="json", by_alias=True, exclude_none=True),
+        Path(paths.reports) / "filter.json",
+    )
+    print(
+        f"filter: kept {report['n_kept']} of {report['n_input']} demos "
+        f"({report['dropped_by_reason']}), splits {report['splits']}"
+    )
 
 
 if __name__ == "__main__":

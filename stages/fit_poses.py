@@ -34,8 +34,10 @@ def main() -> None:
     io.write_table(scenes, SceneRow, out / "scenes.parquet")
     io.write_table(trajectories, TrajectoryRow, out / "trajectories.parquet")
     io.write_json(checked.model_dump(mode="json"), Path(paths.reports) / "perception.json")
-    print(f"fit_poses: {report['n_written']} of {report['n_demos']} demos written, "
-          f"{len(report['dropped'])} dropped, {len(report['flagged'])} flagged")
+    print(
+        f"fit_poses: {report['n_written']} of {report['n_demos']} demos written, "
+        f"{len(report['dropped'])} dropped, {len(report['flagged'])} flagged"
+    )
 
 
 if __name__ == "__main__":

@@ -25,8 +25,10 @@ def main() -> None:
     io.write_table(result.trajectories, TrajectoryRow, out / "trajectories.parquet")
     io.write_table(result.index, IndexRow, out / "index.parquet")
     io.write_json(result.report, Path(paths.reports) / "import_poses.json")
-    print(f"import_poses: {result.report['n_demos']} demos from {result.report['source']} "
-          f"({len(result.report['excluded'])} excluded, see {paths.reports}/import_poses.json)")
+    print(
+        f"import_poses: {result.report['n_demos']} demos from {result.report['source']} "
+        f"({len(result.report['excluded'])} excluded, see {paths.reports}/import_poses.json)"
+    )
 
 
 if __name__ == "__main__":

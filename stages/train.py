@@ -18,9 +18,9 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from dvclive import Live
 from pydantic import ValidationError
 
+from dvclive import Live
 from schemas.params.base import PathsParams
 from schemas.params.train import TrainParams
 from tptraj import io
@@ -43,8 +43,10 @@ def main(argv: list[str]) -> None:
         config = model_class.config_class.model_validate(models[name] or {})
     except ValidationError as err:
         first = err.errors()[0]
-        raise ValueError(f"params.yaml: models.{name}.{'.'.join(map(str, first['loc']))}: "
-                         f"{first['msg']} (got {first.get('input')!r})") from err
+        raise ValueError(
+            f"params.yaml: models.{name}.{'.'.join(map(str, first['loc']))}: "
+            f"{first['msg']} (got {first.get('input')!r})"
+        ) from err
 
     stats = NormStats.from_json(io.read_json(Path(paths.normalised) / "stats.json"))
     normalised = DemoSet.read(paths.normalised, stats)
@@ -59,17 +61,31 @@ def main(argv: list[str]) -> None:
     with Live(str(Path(paths.dvclive) / name), dvcyaml=None, save_dvc_exp=False) as live:
         started = time.perf_counter()
         model = model_class(config).fit(
-            train, val if len(val) else None, np.random.default_rng(params.seed),
-            FitContext(run_dir=run_dir, live=live, progress=params.progress))
+            train,
+            val if len(val) else None,
+            np.random.default_rng(params.seed),
+            FitContext(run_dir=run_dir, live=live, progress=params.progress),
+        )
         fit_s = time.perf_counter() - started
         # one-shot models leave no curve: their fit time becomes the one point of their plot
         live.log_metric("fit_s", fit_s, plot=live.step == 0)
     model.save(Path(paths.models) / name)
     run_dir.mkdir(parents=True, exist_ok=True)
-    io.write_json({"model": name, "fit_s": fit_s, "seed": params.seed, "train_source": source,
-                   "n_train": len(train), "n_val": len(val)}, run_dir / "run.json")
-    print(f"train@{name}: {len(train)} train / {len(val)} val demos, fit {fit_s:.1f} s "
-          f"-> {Path(paths.models) / name}")
+    io.write_json(
+        {
+            "model": name,
+            "fit_s": fit_s,
+            "seed": params.seed,
+            "train_source": source,
+            "n_train": len(train),
+            "n_val": len(val),
+        },
+        run_dir / "run.json",
+    )
+    print(
+        f"train@{name}: {len(train)} train / {len(val)} val demos, fit {fit_s:.1f} s "
+        f"-> {Path(paths.models) / name}"
+    )
 
 
 if __name__ == "__main__":

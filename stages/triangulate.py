@@ -24,16 +24,20 @@ def main() -> None:
     params = io.load_params("triangulate", TriangulateParams)
     raw = Path(paths.raw)
     calib = read_calibration(raw / "session" / "calibration.json")
-    pairs = {d.demo_id: read_stereo_pair(raw, d, calib, params)
-             for d in read_demos_csv(raw / "demos.csv")}
+    pairs = {
+        d.demo_id: read_stereo_pair(raw, d, calib, params)
+        for d in read_demos_csv(raw / "demos.csv")
+    }
     markers, report = triangulate_demos(pairs, calib, params)
     checked = TriangulateReport.model_validate(report)
     io.write_table(markers, MarkerRow, paths.markers)
     io.write_json(checked.model_dump(mode="json"), Path(paths.reports) / "triangulate.json")
     t = report["totals"]
-    print(f"triangulate: {len(pairs)} demos, {t['ok']} points accepted of "
-          f"{sum(t.values())} keypoint entries; rejected: "
-          f"{ {k: v for k, v in t.items() if k != 'ok' and v} }")
+    print(
+        f"triangulate: {len(pairs)} demos, {t['ok']} points accepted of "
+        f"{sum(t.values())} keypoint entries; rejected: "
+        f"{ {k: v for k, v in t.items() if k != 'ok' and v} }"
+    )
 
 
 if __name__ == "__main__":

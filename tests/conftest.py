@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from typing import Any
 
 # OpenBLAS threads on the small matrices of the classical models only contend on a shared
 # 2-core machine (10× slower there); must be set before numpy loads OpenBLAS.
@@ -21,8 +22,10 @@ def rng() -> np.random.Generator:
 
 # --- tiny synthetic demo sets for the model tests (baselines, contract test) ----------------
 
-def make_tiny_lab(seed: int = 0, n_demos: int = 14, steps: tuple[int, int] = (20, 12),
-                  noise_mm: float = 1.0):
+
+def make_tiny_lab(
+    seed: int = 0, n_demos: int = 14, steps: tuple[int, int] = (20, 12), noise_mm: float = 1.0
+):
     """World-unit DemoSet with two tasks whose trajectories follow the objects exactly:
 
     - `reach` (gripper and both objects oriented, T = steps[0]): from a fixed home pose to a
@@ -46,9 +49,22 @@ def make_tiny_lab(seed: int = 0, n_demos: int = 14, steps: tuple[int, int] = (20
     n_train, n_val = int(0.6 * n_demos), int(0.2 * n_demos)
 
     def scene_row(demo, name, kind, p, q, has_ori):
-        return dict(demo_id=demo, individual=name, object_type=kind, x=p[0], y=p[1], z=p[2],
-                    qx=q[0], qy=q[1], qz=q[2], qw=q[3], has_orientation=has_ori,
-                    fit_rms_mm=0.5, n_markers=4, n_frames=10)
+        return dict(
+            demo_id=demo,
+            individual=name,
+            object_type=kind,
+            x=p[0],
+            y=p[1],
+            z=p[2],
+            qx=q[0],
+            qy=q[1],
+            qz=q[2],
+            qw=q[3],
+            has_orientation=has_ori,
+            fit_rms_mm=0.5,
+            n_markers=4,
+            n_frames=10,
+        )
 
     for task, n_steps in zip(("reach", "push"), steps, strict=True):
         for i in range(n_demos):
@@ -67,10 +83,15 @@ def make_tiny_lab(seed: int = 0, n_demos: int = 14, steps: tuple[int, int] = (20
                 a = np.clip(2 * s, 0, 1)[:, None]
                 b = np.clip(2 * s - 1, 0, 1)[:, None]
                 p = (1 - a) * home_p + a * grasp_p + b * (place_p - grasp_p)
-                q = np.where(s[:, None] <= 0.5, quat_slerp(home_q, grasp_q, np.clip(2 * s, 0, 1)),
-                             quat_slerp(grasp_q, place_q, np.clip(2 * s - 1, 0, 1)))
-                scenes += [scene_row(demo, "cup1", "cup", cup_p, cup_q, True),
-                           scene_row(demo, "box1", "box", box_p, box_q, True)]
+                q = np.where(
+                    s[:, None] <= 0.5,
+                    quat_slerp(home_q, grasp_q, np.clip(2 * s, 0, 1)),
+                    quat_slerp(grasp_q, place_q, np.clip(2 * s - 1, 0, 1)),
+                )
+                scenes += [
+                    scene_row(demo, "cup1", "cup", cup_p, cup_q, True),
+                    scene_row(demo, "box1", "box", box_p, box_q, True),
+                ]
                 has_ori = True
             else:
                 puck = np.array([-1800 + 300 * rng.random(), -400.0, -1750 + 300 * rng.random()])
@@ -81,12 +102,24 @@ def make_tiny_lab(seed: int = 0, n_demos: int = 14, steps: tuple[int, int] = (20
                 has_ori = False
             p = p + noise_mm * rng.normal(size=p.shape)
             trajs.append(trajectories_frame([demo], np.concatenate([p, q], 1)[None], 12.5))
-            index.append(dict(demo_id=demo, task=task, n_steps=n_steps, split=split,
-                              source="test", source_demo=demo, has_orientation=has_ori))
+            index.append(
+                dict(
+                    demo_id=demo,
+                    task=task,
+                    n_steps=n_steps,
+                    split=split,
+                    source="test",
+                    source_demo=demo,
+                    has_orientation=has_ori,
+                )
+            )
     from tptraj.data import DemoSet
 
-    return DemoSet(index=pd.DataFrame(index), scenes=pd.DataFrame(scenes),
-                   trajectories=pd.concat(trajs, ignore_index=True))
+    return DemoSet(
+        index=pd.DataFrame(index),
+        scenes=pd.DataFrame(scenes),
+        trajectories=pd.concat(trajs, ignore_index=True),
+    )
 
 
 def normalised_splits(world):
@@ -105,6 +138,7 @@ def tiny_lab():
 
 # --- the synthetic lab, small (tptraj.sim): raw recordings + truth in a tmp dir -------------
 
+
 class SmallLab:
     """A small simulated lab on disk: `.raw`, `.truth` (directories), `.params`, `.up_axis`."""
 
@@ -115,7 +149,7 @@ class SmallLab:
         self.up_axis = up_axis
 
 
-SMALL_LAB_PARAMS = dict(seed=4242, demos_per_task=10, fault_fraction=0.2)
+SMALL_LAB_PARAMS: dict[str, Any] = {"seed": 4242, "demos_per_task": 10, "fault_fraction": 0.2}
 
 
 @pytest.fixture(scope="session")
@@ -132,6 +166,7 @@ def small_lab(tmp_path_factory) -> SmallLab:
 
 
 # --- the default synthetic lab through perception (simulate → triangulate → fit_poses) -------
+
 
 class LabDemos:
     """The default lab (`SimulateParams()`: 40 demos per task) after perception, on disk:
@@ -169,8 +204,9 @@ def lab_demos(tmp_path_factory) -> LabDemos:
     write_lab(simulate_lab(params, np.random.default_rng(params.seed), up_axis="y"), raw, truth)
     tri = TriangulateParams()
     calib = read_calibration(raw / "session" / "calibration.json")
-    pairs = {d.demo_id: read_stereo_pair(raw, d, calib, tri)
-             for d in read_demos_csv(raw / "demos.csv")}
+    pairs = {
+        d.demo_id: read_stereo_pair(raw, d, calib, tri) for d in read_demos_csv(raw / "demos.csv")
+    }
     markers, _ = triangulate_demos(pairs, calib, tri)
     session = read_session(raw)
     tracks = {d.demo_id: read_demo_tracker(raw, d, session.tool) for d in session.demos}

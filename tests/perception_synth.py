@@ -29,10 +29,16 @@ R_WC = np.array([[0.049, 0.601, 0.797], [-0.032, 0.799, -0.601], [-0.998, 0.004,
 T_WORLD_CAM = np.eye(4)
 T_WORLD_CAM[:3, :3] = np.linalg.svd(R_WC)[0] @ np.linalg.svd(R_WC)[2]
 T_WORLD_CAM[:3, 3] = (-439.0, 311.0, -1792.0)
-T_TOOL_TIP = pose_to_matrix(np.array([0.0, 0.0, 120.0]),
-                            quat_about_axis(np.array([0.0, 1.0, 0.0]), np.pi / 2))
-CUP = {"a": [40.0, 0.0, 20.0], "b": [-20.0, 35.0, 20.0], "c": [-20.0, -35.0, 20.0],
-       "d": [10.0, 5.0, -30.0], "e": [-10.0, -5.0, -30.0]}
+T_TOOL_TIP = pose_to_matrix(
+    np.array([0.0, 0.0, 120.0]), quat_about_axis(np.array([0.0, 1.0, 0.0]), np.pi / 2)
+)
+CUP = {
+    "a": [40.0, 0.0, 20.0],
+    "b": [-20.0, 35.0, 20.0],
+    "c": [-20.0, -35.0, 20.0],
+    "d": [10.0, 5.0, -30.0],
+    "e": [-10.0, -5.0, -30.0],
+}
 CUP_MARKERS = np.array(list(CUP.values()))
 CUP_MARKERS -= CUP_MARKERS.mean(axis=0)
 SENTINEL = "-3.697314E28"
@@ -51,30 +57,56 @@ def project(points_cam: np.ndarray, view: str) -> np.ndarray:
 def write_session(raw: Path, baseline_scale: float = 1.0) -> None:
     s = raw / "session"
     s.mkdir(parents=True, exist_ok=True)
-    calib = {"format_version": 1, "units": "mm", "image_width": W, "image_height": H,
-             "K1": matrix_node(K), "D1": matrix_node(D), "K2": matrix_node(K),
-             "D2": matrix_node(D), "R": matrix_node(R_STEREO),
-             "T": matrix_node((T_STEREO * baseline_scale).reshape(3, 1)), "rectified": False,
-             "source": "tests.perception_synth", "rms_px": 0.3}
+    calib = {
+        "format_version": 1,
+        "units": "mm",
+        "image_width": W,
+        "image_height": H,
+        "K1": matrix_node(K),
+        "D1": matrix_node(D),
+        "K2": matrix_node(K),
+        "D2": matrix_node(D),
+        "R": matrix_node(R_STEREO),
+        "T": matrix_node((T_STEREO * baseline_scale).reshape(3, 1)),
+        "rectified": False,
+        "source": "tests.perception_synth",
+        "rms_px": 0.3,
+    }
     (s / "calibration.json").write_text(json.dumps(calib))
-    (s / "camera_to_world.json").write_text(json.dumps(
-        {"T_world_cam": matrix_node(T_WORLD_CAM), "units": "mm", "method": "synthetic",
-         "residual_mm": 0.0}))
-    (s / "templates.json").write_text(json.dumps(
-        {"units": "mm", "templates": {"cup": dict(zip(CUP, CUP_MARKERS.tolist(),
-                                                      strict=True))}}))
-    (s / "gripper_tool.json").write_text(json.dumps(
-        {"units": "mm", "tool": "gripper", "T_tool_tip": matrix_node(T_TOOL_TIP)}))
+    (s / "camera_to_world.json").write_text(
+        json.dumps(
+            {
+                "T_world_cam": matrix_node(T_WORLD_CAM),
+                "units": "mm",
+                "method": "synthetic",
+                "residual_mm": 0.0,
+            }
+        )
+    )
+    (s / "templates.json").write_text(
+        json.dumps(
+            {"units": "mm", "templates": {"cup": dict(zip(CUP, CUP_MARKERS.tolist(), strict=True))}}
+        )
+    )
+    (s / "gripper_tool.json").write_text(
+        json.dumps({"units": "mm", "tool": "gripper", "T_tool_tip": matrix_node(T_TOOL_TIP)})
+    )
 
 
-def dlc_csv(keys: list[tuple[str, str]], xy: np.ndarray, lik: np.ndarray,
-            scorer: str = "DLC_resnet50_labJan1shuffle1_1000") -> str:
+def dlc_csv(
+    keys: list[tuple[str, str]],
+    xy: np.ndarray,
+    lik: np.ndarray,
+    scorer: str = "DLC_resnet50_labJan1shuffle1_1000",
+) -> str:
     """Multi-animal DLC CSV text; xy (F, K, 2) with NaN = empty cell, lik (F, K)."""
     cols = [c for _ in keys for c in ("x", "y", "likelihood")]
-    lines = ["scorer," + ",".join([scorer] * len(cols)),
-             "individuals," + ",".join(k[0] for k in keys for _ in range(3)),
-             "bodyparts," + ",".join(k[1] for k in keys for _ in range(3)),
-             "coords," + ",".join(cols)]
+    lines = [
+        "scorer," + ",".join([scorer] * len(cols)),
+        "individuals," + ",".join(k[0] for k in keys for _ in range(3)),
+        "bodyparts," + ",".join(k[1] for k in keys for _ in range(3)),
+        "coords," + ",".join(cols),
+    ]
 
     def cell(v: float) -> str:
         return "" if np.isnan(v) else f"{v:.4f}"
@@ -87,8 +119,27 @@ def dlc_csv(keys: list[tuple[str, str]], xy: np.ndarray, lik: np.ndarray,
 
 def ndi_csv(p: np.ndarray, q_xyzw: np.ndarray, valid: np.ndarray, tool: str = "gripper") -> str:
     """NDI Track CSV text (one tool, formats.md §4a) with sentinel poses where not valid."""
-    head = ["Tools", "Port", "Frame", "Time [sec]", "Face", "State", "Q0", "Qx", "Qy", "Qz",
-            "Tx", "Ty", "Tz", "Error", "Markers", "State", "Tx", "Ty", "Tz"]
+    head = [
+        "Tools",
+        "Port",
+        "Frame",
+        "Time [sec]",
+        "Face",
+        "State",
+        "Q0",
+        "Qx",
+        "Qy",
+        "Qz",
+        "Tx",
+        "Ty",
+        "Tz",
+        "Error",
+        "Markers",
+        "State",
+        "Tx",
+        "Ty",
+        "Tz",
+    ]
     lines = [",".join(head)]
     for i in range(len(p)):
         label = f"Port 0x01: {tool}  s/n:1234"
@@ -100,8 +151,24 @@ def ndi_csv(p: np.ndarray, q_xyzw: np.ndarray, valid: np.ndarray, tool: str = "g
         else:
             vals = [SENTINEL] * 7 + ["0"]
             state = "Missing"
-        lines.append(",".join(["1", label, str(100 + 5 * i), f"{1700000000 + i * 0.08:.3f}", "1",
-                               state, *vals, "1", "OK", "0", "0", "0"]))
+        lines.append(
+            ",".join(
+                [
+                    "1",
+                    label,
+                    str(100 + 5 * i),
+                    f"{1700000000 + i * 0.08:.3f}",
+                    "1",
+                    state,
+                    *vals,
+                    "1",
+                    "OK",
+                    "0",
+                    "0",
+                    "0",
+                ]
+            )
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -114,8 +181,14 @@ class DemoTruth:
     markers_cam: np.ndarray  # (M, 3)
 
 
-def write_demo(raw: Path, demo_id: str, rng: np.random.Generator, n: int = 40,
-               noise_px: float = 0.0, gaps: tuple[tuple[int, int], ...] = ()) -> DemoTruth:
+def write_demo(
+    raw: Path,
+    demo_id: str,
+    rng: np.random.Generator,
+    n: int = 40,
+    noise_px: float = 0.0,
+    gaps: tuple[tuple[int, int], ...] = (),
+) -> DemoTruth:
     """One demo with a static cup; the gripper reaches it at 3/4 of the demo."""
     q_cam = quat_normalise(rng.normal(size=4))
     p_cam = np.array([rng.uniform(-150, 150), rng.uniform(-100, 100), rng.uniform(850, 1050)])
@@ -126,8 +199,10 @@ def write_demo(raw: Path, demo_id: str, rng: np.random.Generator, n: int = 40,
     start = obj_p + np.array([300.0, 200.0, -150.0])
     tip_p = (1 - s) * start + s * obj_p
     ang = 0.6 * np.arange(n) / n
-    tip_q = quat_multiply(quat_about_axis(np.array([0.0, 0.0, 1.0]), ang),
-                          np.tile(quat_normalise(np.array([0.1, 0.2, 0.3, 0.9])), (n, 1)))
+    tip_q = quat_multiply(
+        quat_about_axis(np.array([0.0, 0.0, 1.0]), ang),
+        np.tile(quat_normalise(np.array([0.1, 0.2, 0.3, 0.9])), (n, 1)),
+    )
     tool = pose_to_matrix(tip_p, tip_q) @ invert_transform(T_TOOL_TIP)
     tool_p, tool_q = matrix_to_pose(tool)
     valid = np.ones(n, bool)
@@ -144,15 +219,21 @@ def write_demo(raw: Path, demo_id: str, rng: np.random.Generator, n: int = 40,
     return DemoTruth(obj_p, obj_q, tip_p, tip_q, markers_cam)
 
 
-def write_lab(raw: Path, n_demos: int, seed: int, noise_px: float = 0.0,
-              gaps: dict[int, tuple[tuple[int, int], ...]] | None = None) -> list[DemoTruth]:
+def write_lab(
+    raw: Path,
+    n_demos: int,
+    seed: int,
+    noise_px: float = 0.0,
+    gaps: dict[int, tuple[tuple[int, int], ...]] | None = None,
+) -> list[DemoTruth]:
     write_session(raw)
     rng = np.random.default_rng(seed)
     rows = ["demo_id,task,individuals,notes"]
     truths = []
     for i in range(n_demos):
-        truths.append(write_demo(raw, f"d{i:02d}", rng, noise_px=noise_px,
-                                 gaps=(gaps or {}).get(i, ())))
+        truths.append(
+            write_demo(raw, f"d{i:02d}", rng, noise_px=noise_px, gaps=(gaps or {}).get(i, ()))
+        )
         rows.append(f"d{i:02d},pick,cup1=cup,")
     (raw / "demos.csv").write_text("\n".join(rows) + "\n")
     return truths

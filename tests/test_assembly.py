@@ -25,35 +25,76 @@ BENCH = ROOT / "benchmarks" / "assembly"
 needs_dataset = pytest.mark.skipif(
     not (DATASET / "splits.json").is_file(),
     reason=f"assembly dataset absent: expected ../shared/data/assembly beside the project "
-           f"root ({DATASET})")
+    f"root ({DATASET})",
+)
 
 
 # --- a tiny hand-made dataset in the assembly layout -----------------------------------------
 
+
 def _tiny() -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame, dict]:
     recs = ["r1", "r2", "r3", "r4"]
-    demos = pd.DataFrame({"demo_id": [f"a0/{r}" for r in recs], "task": "a0",
-                          "recording_id": recs, "n_steps": [4, 4, 3, 4],
-                          "eligible": [True, True, True, False],
-                          "exclusion_reason": [None, None, None, "bad"],
-                          "upstream_padded_len": 4})
+    demos = pd.DataFrame(
+        {
+            "demo_id": [f"a0/{r}" for r in recs],
+            "task": "a0",
+            "recording_id": recs,
+            "n_steps": [4, 4, 3, 4],
+            "eligible": [True, True, True, False],
+            "exclusion_reason": [None, None, None, "bad"],
+            "upstream_padded_len": 4,
+        }
+    )
     objects = []
     for r in recs:
         for cap in (0, 1):
             for ind, typ in (("jig1", "jig"), ("bin1", "bin")):
-                objects.append({"demo_id": f"a0/{r}", "individual": ind, "object": typ,
-                                "is_initial": cap == 0, "capture_idx": cap,
-                                "x": 100.0 + cap, "y": 2.0, "z": 3.0,
-                                "qx": 0.0, "qy": 0.0, "qz": 0.6, "qw": 0.8})
+                objects.append(
+                    {
+                        "demo_id": f"a0/{r}",
+                        "individual": ind,
+                        "object": typ,
+                        "is_initial": cap == 0,
+                        "capture_idx": cap,
+                        "x": 100.0 + cap,
+                        "y": 2.0,
+                        "z": 3.0,
+                        "qx": 0.0,
+                        "qy": 0.0,
+                        "qz": 0.6,
+                        "qw": 0.8,
+                    }
+                )
     traj = []
     for r, n in zip(recs, demos["n_steps"], strict=True):
         for s in range(n):
-            traj.append({"demo_id": f"a0/{r}", "step": s, "t_seconds": 1.5 * s,
-                         "x": float(s), "y": 0.0, "z": 0.0,
-                         "qx": 0.0, "qy": 0.0, "qz": 0.0, "qw": 1.0})
-    splits = {"files": {"m": {"meta": {"seeds": [7, 8]}, "splits": {"a0": {
-        "7": {"train": ["r1"], "valid": ["r3"], "test": []},
-        "8": {"train": ["r1", "r2"], "valid": [], "test": ["r3"]}}}}}}
+            traj.append(
+                {
+                    "demo_id": f"a0/{r}",
+                    "step": s,
+                    "t_seconds": 1.5 * s,
+                    "x": float(s),
+                    "y": 0.0,
+                    "z": 0.0,
+                    "qx": 0.0,
+                    "qy": 0.0,
+                    "qz": 0.0,
+                    "qw": 1.0,
+                }
+            )
+    splits = {
+        "files": {
+            "m": {
+                "meta": {"seeds": [7, 8]},
+                "splits": {
+                    "a0": {
+                        "7": {"train": ["r1"], "valid": ["r3"], "test": []},
+                        "8": {"train": ["r1", "r2"], "valid": [], "test": ["r3"]},
+                    }
+                },
+            }
+        }
+    }
     return demos, objects_frame(objects), pd.DataFrame(traj), splits
 
 
@@ -62,22 +103,28 @@ def objects_frame(rows: list[dict]) -> pd.DataFrame:
 
 
 def _params(seed: int, **kw) -> ImportPosesParams:
-    return ImportPosesParams(format="assembly", name="assembly",
-                             assembly=AssemblyImportParams(manifest="m", seed=seed, **kw))
+    return ImportPosesParams(
+        format="assembly",
+        name="assembly",
+        assembly=AssemblyImportParams(manifest="m", seed=seed, **kw),
+    )
 
 
 def test_adapter_splits_excludes_pads_and_drops_with_reasons():
     demos, objects, traj, splits = _tiny()
-    result = import_assembly(demos, objects, traj, splits,
-                             _params(7, drop_objects=("a0/bin1",)))
+    result = import_assembly(demos, objects, traj, splits, _params(7, drop_objects=("a0/bin1",)))
     validate_frame(result.scenes, SceneRow)
     validate_frame(result.trajectories, TrajectoryRow)
     validate_frame(result.index, IndexRow)
     assert dict(zip(result.index["demo_id"], result.index["split"], strict=True)) == {
-        "a0/r1": "train", "a0/r3": "val"}
+        "a0/r1": "train",
+        "a0/r3": "val",
+    }
     reasons = {e["demo_id"]: e["reason"] for e in result.report["excluded"]}
-    assert reasons == {"a0/r2": "not in manifest m seed 7 (train/valid/test)",
-                       "a0/r4": "not eligible upstream: bad"}
+    assert reasons == {
+        "a0/r2": "not in manifest m seed 7 (train/valid/test)",
+        "a0/r4": "not eligible upstream: bad",
+    }
     # r3 has 3 steps: padded to 4 by repeating the last pose
     r3 = result.trajectories[result.trajectories["demo_id"] == "a0/r3"]
     np.testing.assert_allclose(r3["x"], [0.0, 1.0, 2.0, 2.0])
@@ -92,13 +139,13 @@ def test_adapter_splits_excludes_pads_and_drops_with_reasons():
 
 def test_adapter_position_only_types_and_other_seed():
     demos, objects, traj, splits = _tiny()
-    result = import_assembly(demos, objects, traj, splits,
-                             _params(8, position_only_types=("bin",)))
+    result = import_assembly(demos, objects, traj, splits, _params(8, position_only_types=("bin",)))
     assert list(result.index["split"]) == ["train", "train", "test"]
     bins = result.scenes[result.scenes["object_type"] == "bin"]
     assert not bins["has_orientation"].any()
-    np.testing.assert_array_equal(bins[["qx", "qy", "qz", "qw"]].to_numpy(),
-                                  np.tile([0, 0, 0, 1.0], (3, 1)))
+    np.testing.assert_array_equal(
+        bins[["qx", "qy", "qz", "qw"]].to_numpy(), np.tile([0, 0, 0, 1.0], (3, 1))
+    )
     assert result.scenes[result.scenes["object_type"] == "jig"]["has_orientation"].all()
 
 
@@ -115,11 +162,20 @@ def test_manifest_errors_are_clear():
 
 # --- scoring under the protocol, on hand-made numbers ---------------------------------------
 
+
 def _traj(demo: str, xs: list[float], q: list[list[float]] | None = None) -> pd.DataFrame:
     n = len(xs)
     q_arr = np.tile([0, 0, 0, 1.0], (n, 1)) if q is None else np.asarray(q, float)
-    df = pd.DataFrame({"demo_id": demo, "step": np.arange(n), "t": np.arange(n) / 12.5,
-                       "x": xs, "y": 0.0, "z": 0.0})
+    df = pd.DataFrame(
+        {
+            "demo_id": demo,
+            "step": np.arange(n),
+            "t": np.arange(n) / 12.5,
+            "x": xs,
+            "y": 0.0,
+            "z": 0.0,
+        }
+    )
     df[["qx", "qy", "qz", "qw"]] = q_arr
     return df
 
@@ -127,8 +183,9 @@ def _traj(demo: str, xs: list[float], q: list[list[float]] | None = None) -> pd.
 def test_demo_scores_include_step_zero_and_ignore_quaternion_sign():
     truth = pd.concat([_traj("a", [0, 0, 0, 0]), _traj("b", [0, 0])])
     half = [0, 0, np.sin(np.pi / 8), np.cos(np.pi / 8)]  # 45° about z
-    pred = pd.concat([_traj("a", [3, 1, 1, 3], [[0, 0, 0, -1.0]] * 4),
-                      _traj("b", [0, 4], [half, half])])
+    pred = pd.concat(
+        [_traj("a", [3, 1, 1, 3], [[0, 0, 0, -1.0]] * 4), _traj("b", [0, 4], [half, half])]
+    )
     got = demo_scores(pred, truth, {"a": True, "b": False}).set_index("demo_id")
     assert got.loc["a", "ade_mm"] == pytest.approx(2.0)  # (3+1+1+3)/4: step 0 counts
     assert got.loc["a", "ndq"] == pytest.approx(0.0)  # -q is the same rotation
@@ -168,10 +225,11 @@ def test_aggregate_follows_the_protocol_on_hand_numbers():
 
 def test_seed_params_fill_the_seed_and_manifest():
     bench: dict[str, Any] = {
-             "benchmark": {"manifest": "n5_v3t3", "seeds": [1, 2], "models": ["mean"]},
-             "models": {"mean": {}},
-             "import_poses": {"format": "assembly", "assembly": {"seed": 0, "manifest": "x"}},
-             "paths": {"demos": "data/demos"}}
+        "benchmark": {"manifest": "n5_v3t3", "seeds": [1, 2], "models": ["mean"]},
+        "models": {"mean": {}},
+        "import_poses": {"format": "assembly", "assembly": {"seed": 0, "manifest": "x"}},
+        "paths": {"demos": "data/demos"},
+    }
     out = seed_params(bench, 2)
     assert out["import_poses"]["assembly"] == {"seed": 2, "manifest": "n5_v3t3"}
     assert out["paths"] == bench["paths"] and bench["import_poses"]["assembly"]["seed"] == 0
@@ -190,8 +248,10 @@ PUBLISHED = {
 
 
 def test_results_table_puts_ours_next_to_published():
-    per_demo = pd.DataFrame([("ridge", "A", s, "d", 10.0 + s, 0.02) for s in (1, 2)],
-                            columns=["model", "task", "seed", "demo_id", "ade_mm", "ndq"])
+    per_demo = pd.DataFrame(
+        [("ridge", "A", s, "d", 10.0 + s, 0.02) for s in (1, 2)],
+        columns=["model", "task", "seed", "demo_id", "ade_mm", "ndq"],
+    )
     results = {"models": aggregate(per_demo), "meta": {"seeds": [1, 2]}}
     text = render_results(results, PUBLISHED, "n15_v3t3", 15)
     assert "| ours: ridge | 11.5 ± 0.7 | 11.5 ± 0.7 | 0.020 ± 0.000 |" in text
@@ -201,6 +261,7 @@ def test_results_table_puts_ours_next_to_published():
 
 
 # --- on the real dataset ------------------------------------------------------------------
+
 
 def test_benchmark_params_file_is_valid():
     data = io.read_params_file(BENCH / "params.yaml")
@@ -217,8 +278,12 @@ def test_benchmark_params_file_is_valid():
 def test_real_dataset_import_follows_the_manifest():
     from tptraj.importers import read_dataset
 
-    params = ImportPosesParams(format="assembly", source=str(DATASET), name="assembly",
-                               assembly=AssemblyImportParams(seed=9873))
+    params = ImportPosesParams(
+        format="assembly",
+        source=str(DATASET),
+        name="assembly",
+        assembly=AssemblyImportParams(seed=9873),
+    )
     result = read_dataset(params)
     splits = io.read_json(DATASET / "splits.json")["files"]["n15_v3t3"]["splits"]
     index = result.index
@@ -231,7 +296,10 @@ def test_real_dataset_import_follows_the_manifest():
     assert len(index) == 63 and len(result.report["excluded"]) == n_all - 63
     lengths = index.groupby("task")["n_steps"].unique()
     assert {t: list(v) for t, v in lengths.items()} == {
-        "action_0": [150], "action_1": [186], "action_2": [197]}
+        "action_0": [150],
+        "action_1": [186],
+        "action_2": [197],
+    }
     # the action_1 bin is dropped; every other demo has the four objects
     per_demo = result.scenes.groupby("demo_id").size()
     assert set(per_demo[index.loc[index["task"] == "action_1", "demo_id"]]) == {3}
@@ -240,8 +308,7 @@ def test_real_dataset_import_follows_the_manifest():
     assert max(result.report["initial_gripper_position_std_mm"]) < 2.0
 
 
-def _stage_commands(dvc: dict, seed: int, models: list[str], runs: str
-                    ) -> list[tuple[str, str]]:
+def _stage_commands(dvc: dict, seed: int, models: list[str], runs: str) -> list[tuple[str, str]]:
     """(wdir relative to benchmarks/assembly, cmd) of every stage of benchmarks/assembly/dvc.yaml
     for one seed, in DAG order, with the seed/model placeholders filled as DVC would."""
     out = []
@@ -275,8 +342,10 @@ def test_one_seed_end_to_end_in_a_temp_copy(tmp_path):
     from schemas.params.prep import AlignParams
 
     if "method" not in AlignParams.model_fields:
-        pytest.skip("align.method (none = no DTW) is not in AlignParams yet; the benchmark "
-                    "needs it (the assembly data is phase-aligned with repeated time stamps)")
+        pytest.skip(
+            "align.method (none = no DTW) is not in AlignParams yet; the benchmark "
+            "needs it (the assembly data is phase-aligned with repeated time stamps)"
+        )
     bench = tmp_path / "proj" / "benchmarks" / "assembly"
     bench.mkdir(parents=True)
     (tmp_path / "proj" / "pyproject.toml").write_text("")
@@ -285,9 +354,11 @@ def test_one_seed_end_to_end_in_a_temp_copy(tmp_path):
     params = io.read_params_file(BENCH / "params.yaml")
     models = ["mean", "ridge", "tp_transformer"]
     params["benchmark"].update(seeds=[9871], models=models)
-    params["models"] = {"mean": {}, "ridge": {},
-                        "tp_transformer": {"preset": "default", "max_epochs": 2,
-                                           "d_model": 16, "d_ff": 32}}
+    params["models"] = {
+        "mean": {},
+        "ridge": {},
+        "tp_transformer": {"preset": "default", "max_epochs": 2, "d_model": 16, "d_ff": 32},
+    }
     params["import_poses"]["source"] = str(DATASET)
     params["augment"]["copies"] = 1
     params["train"]["threads"] = 1
@@ -297,8 +368,15 @@ def test_one_seed_end_to_end_in_a_temp_copy(tmp_path):
     for wdir, cmd in _stage_commands(dvc, 9871, models, params["benchmark"]["runs"]):
         argv = shlex.split(cmd)
         argv[0] = sys.executable if argv[0] == "python" else argv[0]
-        done = subprocess.run(argv, cwd=bench / wdir, env=env, capture_output=True, text=True,
-                              timeout=120, check=False)
+        done = subprocess.run(
+            argv,
+            cwd=bench / wdir,
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=120,
+            check=False,
+        )
         assert done.returncode == 0, f"{cmd} (in {wdir}) failed:\n{done.stderr[-3000:]}"
     results = io.read_json(bench / "results.json")
     assert sorted(results["models"]) == sorted(models)

@@ -45,11 +45,17 @@ def ade_mm(model, test: DemoSet, world: DemoSet) -> float:
     pred = model.predict(test.to_world())
     truth = world.select(test.demo_ids).trajectories
     assert truth is not None
-    return float(np.mean(np.linalg.norm(pred[["x", "y", "z"]].to_numpy()
-                                        - truth[["x", "y", "z"]].to_numpy(), axis=1)))
+    return float(
+        np.mean(
+            np.linalg.norm(
+                pred[["x", "y", "z"]].to_numpy() - truth[["x", "y", "z"]].to_numpy(), axis=1
+            )
+        )
+    )
 
 
 # --- TP-GMM ---------------------------------------------------------------------------------
+
 
 def test_tpgmm_one_frame_one_component_is_the_gaussian_conditional(lab) -> None:
     _, (train, _, test) = lab
@@ -83,8 +89,12 @@ def test_em_objective_never_decreases(lab, k: int) -> None:
 
 def test_gmr_and_product_by_hand() -> None:
     # one component: GMR = conditional; product of N(0, 1) and N(2, 1) = N(1, 1/2)
-    mean, cov = gmr(np.array([1.0]), np.array([[0.5, 1.0]]), np.array([[[2.0, 1.0], [1.0, 3.0]]]),
-                    np.array([1.5]))
+    mean, cov = gmr(
+        np.array([1.0]),
+        np.array([[0.5, 1.0]]),
+        np.array([[[2.0, 1.0], [1.0, 3.0]]]),
+        np.array([1.5]),
+    )
     np.testing.assert_allclose(mean, [[1.0 + 0.5 * 1.0]])
     np.testing.assert_allclose(cov, [[[3.0 - 0.5]]])
     m, c = gaussian_product(np.array([[0.0], [2.0]]), np.array([[[1.0]], [[1.0]]]))
@@ -94,17 +104,23 @@ def test_gmr_and_product_by_hand() -> None:
 
 # --- invariance of every task-parameterised model -------------------------------------------
 
+
 def _rigid(demos: DemoSet, q: np.ndarray, t: np.ndarray) -> DemoSet:
     """The same rigid motion (rotation q about the origin, then translation t) applied to
     scenes and trajectories."""
+
     def move(df: pd.DataFrame) -> pd.DataFrame:
         out = df.copy()
         p = df[["x", "y", "z"]].to_numpy()
         out[["x", "y", "z"]] = quat_rotate(np.broadcast_to(q, (len(p), 4)), p) + t
         out[["qx", "qy", "qz", "qw"]] = quat_multiply(q, df[["qx", "qy", "qz", "qw"]].to_numpy())
         return out
-    return replace(demos, scenes=move(demos.scenes),
-                   trajectories=None if demos.trajectories is None else move(demos.trajectories))
+
+    return replace(
+        demos,
+        scenes=move(demos.scenes),
+        trajectories=None if demos.trajectories is None else move(demos.trajectories),
+    )
 
 
 INVARIANT = [
@@ -126,13 +142,15 @@ def test_prediction_moves_with_the_scene(lab, model) -> None:
     expected = _rigid(DemoSet(reach.index, reach.scenes, model.predict(reach), reach.stats), q, t)
     got, want = moved_pred, expected.trajectories
     assert want is not None
-    np.testing.assert_allclose(got[["x", "y", "z"]].to_numpy(), want[["x", "y", "z"]].to_numpy(),
-                               atol=1e-8)
+    np.testing.assert_allclose(
+        got[["x", "y", "z"]].to_numpy(), want[["x", "y", "z"]].to_numpy(), atol=1e-8
+    )
     qa, qb = got[["qx", "qy", "qz", "qw"]].to_numpy(), want[["qx", "qy", "qz", "qw"]].to_numpy()
     np.testing.assert_allclose(np.abs(np.sum(qa * qb, axis=1)), 1.0, atol=1e-8)
 
 
 # --- KMP -------------------------------------------------------------------------------------
+
 
 def _reference(n: int = 15) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     s = np.linspace(0, 1, n)
@@ -164,6 +182,7 @@ def test_kmp_mean_passes_through_a_via_point() -> None:
 
 # --- TP-ProMP --------------------------------------------------------------------------------
 
+
 def test_promp_recovers_known_weights() -> None:
     rng = np.random.default_rng(0)
     steps, dim = 40, 2
@@ -174,7 +193,8 @@ def test_promp_recovers_known_weights() -> None:
     cov_w = a @ a.T + 1e-3 * np.eye(p)
     w = rng.multivariate_normal(mean_w, cov_w, size=60)  # (N, p)
     y = np.einsum("tb,ndb->ntd", phi, w.reshape(60, dim, -1)) + 0.01 * rng.normal(
-        size=(60, steps, dim))
+        size=(60, steps, dim)
+    )
     model = fit_promp(y, phi, prior_scale=1e-4, prior_dof=2.0, n_iter=50, noise_floor=1e-8)
     se = np.sqrt(np.diag(cov_w) / 60)
     assert np.all(np.abs(model.mean_w - mean_w) < 5 * se + 1e-2)
@@ -185,6 +205,7 @@ def test_promp_recovers_known_weights() -> None:
 
 
 # --- frames ----------------------------------------------------------------------------------
+
 
 def test_frames_position_only_and_paired(lab) -> None:
     world, _ = lab
@@ -210,6 +231,7 @@ def test_frames_position_only_and_paired(lab) -> None:
 
 # --- accuracy against the generator's truth ------------------------------------------------
 
+
 def test_task_parameterised_models_beat_the_mean_baseline(lab) -> None:
     world, (train, val, test) = lab
     rng = np.random.default_rng(0)
@@ -224,7 +246,8 @@ def test_task_parameterised_models_beat_the_mean_baseline(lab) -> None:
 def test_ridge_is_exact_on_linear_scenes(lab) -> None:
     world, (train, val, test) = lab
     model = RidgeBaseline(RidgeConfig(lambdas=[1e-6, 1.0, 1e3])).fit(
-        train.task("push"), val.task("push"), np.random.default_rng(0))
+        train.task("push"), val.task("push"), np.random.default_rng(0)
+    )
     # push is linear in the puck position: only the 1 mm noise remains
     assert ade_mm(model, test.task("push"), world) < 2.5
     assert model.tasks_["push"].lam < 1e3
@@ -240,14 +263,41 @@ def test_frame_mean_picks_the_frame_the_motion_lives_in() -> None:
         q = quat_about_axis(up, rng.uniform(-2, 2))
         pos = {"a1": rng.uniform(-300, 300, 3), "b1": rng.uniform(-300, 300, 3)}
         for name, p in pos.items():
-            scenes.append(dict(demo_id=demo, individual=name, object_type=name[0], x=p[0],
-                               y=p[1], z=p[2], qx=q[0], qy=q[1], qz=q[2], qw=q[3],
-                               has_orientation=True, fit_rms_mm=0.0, n_markers=4, n_frames=1))
+            scenes.append(
+                dict(
+                    demo_id=demo,
+                    individual=name,
+                    object_type=name[0],
+                    x=p[0],
+                    y=p[1],
+                    z=p[2],
+                    qx=q[0],
+                    qy=q[1],
+                    qz=q[2],
+                    qw=q[3],
+                    has_orientation=True,
+                    fit_rms_mm=0.0,
+                    n_markers=4,
+                    n_frames=1,
+                )
+            )
         p = pos["b1"] + quat_rotate(np.broadcast_to(q, (10, 4)), path_local)
-        trajs.append(trajectories_frame([demo], np.concatenate(
-            [p, np.tile([0, 0, 0, 1.0], (10, 1))], axis=1)[None], 12.5))
-        index.append(dict(demo_id=demo, task="t", n_steps=10, split="train" if i < 8 else "val",
-                          source="test", source_demo=demo, has_orientation=False))
+        trajs.append(
+            trajectories_frame(
+                [demo], np.concatenate([p, np.tile([0, 0, 0, 1.0], (10, 1))], axis=1)[None], 12.5
+            )
+        )
+        index.append(
+            dict(
+                demo_id=demo,
+                task="t",
+                n_steps=10,
+                split="train" if i < 8 else "val",
+                source="test",
+                source_demo=demo,
+                has_orientation=False,
+            )
+        )
     world = DemoSet(pd.DataFrame(index), pd.DataFrame(scenes), pd.concat(trajs, ignore_index=True))
     train = world.split("train").to_normalised(IDENTITY)
     val = world.split("val").to_normalised(IDENTITY)

@@ -21,11 +21,13 @@ def test_evaluate_stage_writes_the_scoreboard(tmp_path, monkeypatch, capsys) -> 
     io.write_json(train.stats.to_json(), tmp_path / "data/normalised/stats.json")
     for name in MODELS:
         get_model_class(name)().fit(train, val, np.random.default_rng(0)).save(
-            tmp_path / "models" / name)
+            tmp_path / "models" / name
+        )
     io.write_json({"fit_s": 0.25}, tmp_path / "models/checkpoints/mean/run.json")
     (tmp_path / "params.yaml").write_text(
-        "paths: {}\nevaluate: {n_plot_demos: 2}\nmodels:\n" + "".join(f"  {m}: {{}}\n"
-                                                                     for m in MODELS))
+        "paths: {}\nevaluate: {n_plot_demos: 2}\nmodels:\n"
+        + "".join(f"  {m}: {{}}\n" for m in MODELS)
+    )
     monkeypatch.chdir(tmp_path)
     from stages.evaluate import main
 
@@ -41,8 +43,13 @@ def test_evaluate_stage_writes_the_scoreboard(tmp_path, monkeypatch, capsys) -> 
     n_test = len(world.split("test"))
     assert pred.groupby("model")["demo_id"].nunique().to_dict() == {m: n_test for m in MODELS}
     names = {p.name for p in (tmp_path / "eval/plots").iterdir()}
-    assert names == {"ade.png", "predictions_push.png", "predictions_reach.png",
-                     "correlation_push.png", "correlation_reach.png"}
+    assert names == {
+        "ade.png",
+        "predictions_push.png",
+        "predictions_reach.png",
+        "correlation_push.png",
+        "correlation_reach.png",
+    }
     assert (tmp_path / "eval/ade.csv").read_text().startswith("label,model,task,ade_mm,ade_mm_std")
     out = capsys.readouterr().out
     assert "ADE mm" in out and "n/a" in out

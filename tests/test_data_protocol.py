@@ -51,6 +51,11 @@ def tiny_set(rng: np.random.Generator, n: int = 3, steps: int = 5) -> DemoSet:
     return DemoSet(index=index, scenes=scenes, trajectories=trajectories_frame(ids, poses, 12.5))
 
 
+def traj(data: DemoSet) -> pd.DataFrame:
+    assert data.trajectories is not None
+    return data.trajectories
+
+
 class GoalOffset(TrajectoryModel):
     """Test double: predicts the mean offset of the trajectory from the first object."""
 
@@ -78,23 +83,21 @@ class GoalOffset(TrajectoryModel):
 
 def test_norm_stats_exact_inverse(rng: np.random.Generator) -> None:
     data = tiny_set(rng)
-    stats = fit_stats(data.trajectories)
-    back = stats.inverse(stats.forward(data.trajectories))
+    stats = fit_stats(traj(data))
+    back = stats.inverse(stats.forward(traj(data)))
     assert (
-        np.max(
-            np.abs(back[["x", "y", "z"]].to_numpy() - data.trajectories[["x", "y", "z"]].to_numpy())
-        )
+        np.max(np.abs(back[["x", "y", "z"]].to_numpy() - traj(data)[["x", "y", "z"]].to_numpy()))
         < 1e-9
     )
     assert NormStats.from_json(stats.to_json()) == stats
-    normed = stats.forward(data.trajectories)[["x", "y", "z"]].to_numpy()
+    normed = stats.forward(traj(data))[["x", "y", "z"]].to_numpy()
     assert np.allclose(normed.mean(axis=0), 0, atol=1e-12)
     assert np.isclose(np.mean(np.sum(normed**2, axis=1)), 3.0)  # one scale for all axes
 
 
 def test_demoset_units_round_trip(rng: np.random.Generator) -> None:
     data = tiny_set(rng)
-    stats = fit_stats(data.trajectories)
+    stats = fit_stats(traj(data))
     normed = data.to_normalised(stats)
     assert normed.stats == stats
     world = normed.to_world()
@@ -111,7 +114,7 @@ def test_demoset_rejects_length_mismatch(rng: np.random.Generator) -> None:
 
 def test_protocol_units_and_persistence(tmp_path: Path, rng: np.random.Generator) -> None:
     data = tiny_set(rng)
-    stats = fit_stats(data.trajectories)
+    stats = fit_stats(traj(data))
     model = GoalOffset()
     with pytest.raises(NotFittedError):
         model.predict(data)

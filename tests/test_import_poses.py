@@ -21,21 +21,48 @@ from tptraj.importers import (
 )
 
 
-def _dataset(rng: np.random.Generator, n_demos: int = 3, steps: int = 5
-             ) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
+def _dataset(
+    rng: np.random.Generator, n_demos: int = 3, steps: int = 5
+) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
     ids = [f"d{i}" for i in range(n_demos)]
-    scenes = pd.DataFrame([{"demo_id": d, "individual": ind, "object_type": typ,
-                            "x": rng.normal(), "y": rng.normal(), "z": rng.normal(),
-                            "qx": 0.0, "qy": 0.0, "qz": np.sin(0.2), "qw": np.cos(0.2)}
-                           for d in ids for ind, typ in (("cup1", "cup"), ("box1", "box"))])
+    scenes = pd.DataFrame(
+        [
+            {
+                "demo_id": d,
+                "individual": ind,
+                "object_type": typ,
+                "x": rng.normal(),
+                "y": rng.normal(),
+                "z": rng.normal(),
+                "qx": 0.0,
+                "qy": 0.0,
+                "qz": np.sin(0.2),
+                "qw": np.cos(0.2),
+            }
+            for d in ids
+            for ind, typ in (("cup1", "cup"), ("box1", "box"))
+        ]
+    )
     rows = []
     for d in ids:
         for s in range(steps):
-            rows.append({"demo_id": d, "step": s, "x": 10.0 * s, "y": 1.0, "z": -2.0,
-                         "qx": 0.0, "qy": 0.0, "qz": 0.0, "qw": 1.0})
+            rows.append(
+                {
+                    "demo_id": d,
+                    "step": s,
+                    "x": 10.0 * s,
+                    "y": 1.0,
+                    "z": -2.0,
+                    "qx": 0.0,
+                    "qy": 0.0,
+                    "qz": 0.0,
+                    "qw": 1.0,
+                }
+            )
     traj = pd.DataFrame(rows)
-    demos = pd.DataFrame({"demo_id": ids, "task": ["pick"] * n_demos,
-                          "split": ["train", "val", "test"][:n_demos]})
+    demos = pd.DataFrame(
+        {"demo_id": ids, "task": ["pick"] * n_demos, "split": ["train", "val", "test"][:n_demos]}
+    )
     return scenes, traj, demos
 
 
@@ -71,22 +98,23 @@ def test_position_only_is_declared_and_written_as_identity(rng):
     scenes, traj, demos = _dataset(rng)
     scenes = scenes.drop(columns=["qx", "qy", "qz", "qw"])
     traj = traj.drop(columns=["qx", "qy", "qz", "qw"])
-    params = ImportPosesParams(gripper_orientation=False, object_orientation=False,
-                               length_unit="m")
+    params = ImportPosesParams(gripper_orientation=False, object_orientation=False, length_unit="m")
     result = import_pose_level(scenes, traj, demos, params)
     _check_contract(result)
     assert not result.index["has_orientation"].any()
     assert not result.scenes["has_orientation"].any()
-    np.testing.assert_array_equal(result.trajectories[["qx", "qy", "qz", "qw"]].to_numpy(),
-                                  np.tile([0, 0, 0, 1.0], (15, 1)))
+    np.testing.assert_array_equal(
+        result.trajectories[["qx", "qy", "qz", "qw"]].to_numpy(), np.tile([0, 0, 0, 1.0], (15, 1))
+    )
     # metres -> mm
     np.testing.assert_allclose(result.trajectories["x"].iloc[:5], 10_000.0 * np.arange(5))
 
 
 def test_orientation_declared_but_absent_is_refused(rng):
     scenes, traj, demos = _dataset(rng)
-    with pytest.raises(DatasetFormatError,
-                       match=r"trajectories: missing column 'qx'.*gripper_orientation = true"):
+    with pytest.raises(
+        DatasetFormatError, match=r"trajectories: missing column 'qx'.*gripper_orientation = true"
+    ):
         import_pose_level(scenes, traj.drop(columns=["qx"]), demos, ImportPosesParams())
 
 
@@ -99,30 +127,52 @@ def test_time_column_orders_steps_without_step_column(rng):
     np.testing.assert_array_equal(d0["step"], np.arange(5))
 
 
-@pytest.mark.parametrize(("edit", "message"), [
-    (lambda s, t, d: (s.drop(columns=["object_type"]), t, d),
-     r"scenes.csv: missing column 'object_type'"),
-    (lambda s, t, d: (s, t.assign(y=t["y"].where(t.index != 7, np.nan)), d),
-     r"trajectories.csv: row 7, column 'y': expected a finite number"),
-    (lambda s, t, d: (s, t.assign(x=t["x"].astype(object).where(t.index != 3, "abc")), d),
-     r"row 3, column 'x': expected a finite number, got 'abc'"),
-    (lambda s, t, d: (s.assign(qw=s["qw"].where(s.index != 2, 0.5)), t, d),
-     r"scenes.csv: row 2, columns .*expected a unit quaternion"),
-    (lambda s, t, d: (s, t[t["step"] != 2], d),
-     r"column 'step': expected step 2 .*got 3"),
-    (lambda s, t, d: (s, pd.concat([t, t.iloc[[0]]], ignore_index=True), d),
-     r"trajectories.csv: row 15, column 'step': value 0 repeats within demo 'd0'"),
-    (lambda s, t, d: (s, t, d.iloc[:2]),
-     r"trajectories.csv: demo 'd2' is not listed in demos.csv"),
-    (lambda s, t, d: (s[s["demo_id"] != "d1"], t, d),
-     r"demos.csv: demo 'd1' has no rows in scenes.csv"),
-    (lambda s, t, d: (s, t, d.assign(split=["train", "valid", "test"])),
-     r"demos.csv: row 1, column 'split': expected one of .* got 'valid'"),
-    (lambda s, t, d: (s.drop(index=5), t, d),
-     r"scenes.csv: demo 'd2' \(task 'pick'\) has objects \['cup1'\], expected"),
-    (lambda s, t, d: (s.assign(demo_id=s["demo_id"].where(s.index != 0, "")), t, d),
-     r"scenes.csv: row 0, column 'demo_id': expected a non-empty string"),
-])
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (
+            lambda s, t, d: (s.drop(columns=["object_type"]), t, d),
+            r"scenes.csv: missing column 'object_type'",
+        ),
+        (
+            lambda s, t, d: (s, t.assign(y=t["y"].where(t.index != 7, np.nan)), d),
+            r"trajectories.csv: row 7, column 'y': expected a finite number",
+        ),
+        (
+            lambda s, t, d: (s, t.assign(x=t["x"].astype(object).where(t.index != 3, "abc")), d),
+            r"row 3, column 'x': expected a finite number, got 'abc'",
+        ),
+        (
+            lambda s, t, d: (s.assign(qw=s["qw"].where(s.index != 2, 0.5)), t, d),
+            r"scenes.csv: row 2, columns .*expected a unit quaternion",
+        ),
+        (lambda s, t, d: (s, t[t["step"] != 2], d), r"column 'step': expected step 2 .*got 3"),
+        (
+            lambda s, t, d: (s, pd.concat([t, t.iloc[[0]]], ignore_index=True), d),
+            r"trajectories.csv: row 15, column 'step': value 0 repeats within demo 'd0'",
+        ),
+        (
+            lambda s, t, d: (s, t, d.iloc[:2]),
+            r"trajectories.csv: demo 'd2' is not listed in demos.csv",
+        ),
+        (
+            lambda s, t, d: (s[s["demo_id"] != "d1"], t, d),
+            r"demos.csv: demo 'd1' has no rows in scenes.csv",
+        ),
+        (
+            lambda s, t, d: (s, t, d.assign(split=["train", "valid", "test"])),
+            r"demos.csv: row 1, column 'split': expected one of .* got 'valid'",
+        ),
+        (
+            lambda s, t, d: (s.drop(index=5), t, d),
+            r"scenes.csv: demo 'd2' \(task 'pick'\) has objects \['cup1'\], expected",
+        ),
+        (
+            lambda s, t, d: (s.assign(demo_id=s["demo_id"].where(s.index != 0, "")), t, d),
+            r"scenes.csv: row 0, column 'demo_id': expected a non-empty string",
+        ),
+    ],
+)
 def test_bad_files_name_file_row_column(rng, edit, message):
     scenes, traj, demos = edit(*_dataset(rng))
     names = {"scenes": "scenes.csv", "trajectories": "trajectories.csv", "demos": "demos.csv"}
@@ -175,13 +225,14 @@ def test_stage_writes_valid_artifacts_from_a_subfolder(tmp_path, rng, monkeypatc
     (tmp_path / "pyproject.toml").write_text("")
     work = tmp_path / "sub" / "dir"
     work.mkdir(parents=True)
-    params = {"paths": {"demos": "out/demos", "reports": "out/reports"},
-              "import_poses": {"source": "poses", "name": "lab"}}
+    params = {
+        "paths": {"demos": "out/demos", "reports": "out/reports"},
+        "import_poses": {"source": "poses", "name": "lab"},
+    }
     (work / "params.yaml").write_text(yaml.safe_dump(params))
     monkeypatch.chdir(work)
     import_poses.main()
-    for name, model in (("scenes", SceneRow), ("trajectories", TrajectoryRow),
-                        ("index", IndexRow)):
+    for name, model in (("scenes", SceneRow), ("trajectories", TrajectoryRow), ("index", IndexRow)):
         io.read_table(Path("out/demos") / f"{name}.parquet", model)
     report = io.read_json("out/reports/import_poses.json")
     assert report["n_demos"] == 3 and report["excluded"] == []

@@ -42,13 +42,41 @@ def test_trajectory_metrics_start_end_and_na_orientation() -> None:
 
 
 def test_score_summarise_and_scoreboard() -> None:
-    index = pd.DataFrame([dict(demo_id=d, task=t, n_steps=2, split="test", source="s",
-                               source_demo=d, has_orientation=o)
-                          for d, t, o in [("a", "push", False), ("b", "push", False),
-                                          ("c", "reach", True)]])
-    scenes = pd.DataFrame([dict(demo_id=d, individual="o1", object_type="o", x=0.0, y=0.0,
-                                z=0.0, qx=0.0, qy=0.0, qz=0.0, qw=1.0, has_orientation=True,
-                                fit_rms_mm=0.0, n_markers=3, n_frames=1) for d in "abc"])
+    index = pd.DataFrame(
+        [
+            dict(
+                demo_id=d,
+                task=t,
+                n_steps=2,
+                split="test",
+                source="s",
+                source_demo=d,
+                has_orientation=o,
+            )
+            for d, t, o in [("a", "push", False), ("b", "push", False), ("c", "reach", True)]
+        ]
+    )
+    scenes = pd.DataFrame(
+        [
+            dict(
+                demo_id=d,
+                individual="o1",
+                object_type="o",
+                x=0.0,
+                y=0.0,
+                z=0.0,
+                qx=0.0,
+                qy=0.0,
+                qz=0.0,
+                qw=1.0,
+                has_orientation=True,
+                fit_rms_mm=0.0,
+                n_markers=3,
+                n_frames=1,
+            )
+            for d in "abc"
+        ]
+    )
     truth_p = np.zeros((3, 2, 7))
     truth_p[..., 6] = 1.0
     truth = DemoSet(index, scenes, trajectories_frame(list("abc"), truth_p, 12.5))

@@ -16,9 +16,17 @@ get_model_class("mean")  # imports every model module, filling REGISTRY
 
 # small configs so the iterative models fit in a second; every other field keeps its default
 TINY: dict[str, dict[str, object]] = {
-    "tp_transformer": {"d_model": 16, "n_heads": 2, "n_encoder_layers": 1, "n_decoder_layers": 1,
-                       "d_ff": 32, "dropout": 0.0, "batch_size": 4, "max_epochs": 3,
-                       "checkpoint_every": 1},
+    "tp_transformer": {
+        "d_model": 16,
+        "n_heads": 2,
+        "n_encoder_layers": 1,
+        "n_decoder_layers": 1,
+        "d_ff": 32,
+        "dropout": 0.0,
+        "batch_size": 4,
+        "max_epochs": 3,
+        "checkpoint_every": 1,
+    },
 }
 
 
@@ -52,8 +60,11 @@ def test_contract(name: str, splits, tmp_path) -> None:
 
     # world scenes in -> world mm out, consistent with the normalised prediction
     world = model.predict(test.to_world())
-    np.testing.assert_allclose(world[["x", "y", "z"]].to_numpy(),
-                               test.stats.inverse(pred)[["x", "y", "z"]].to_numpy(), atol=1e-6)
+    np.testing.assert_allclose(
+        world[["x", "y", "z"]].to_numpy(),
+        test.stats.inverse(pred)[["x", "y", "z"]].to_numpy(),
+        atol=1e-6,
+    )
 
     again = make(name).fit(train, val, np.random.default_rng(5)).predict(test)
     pd.testing.assert_frame_equal(pred, again)

@@ -45,14 +45,16 @@ from tptraj.perception.triangulate import (
     triangulate_views,
 )
 
-CALIB = StereoCalibration(syn.K, syn.D, syn.K, syn.D, syn.R_STEREO, syn.T_STEREO, syn.W, syn.H,
-                          False, "test")
+CALIB = StereoCalibration(
+    syn.K, syn.D, syn.K, syn.D, syn.R_STEREO, syn.T_STEREO, syn.W, syn.H, False, "test"
+)
 CHECKS = TriangulationChecks(12.0, 10.0, 300.0, 3000.0)
 CFG = FitConfig(0.05, 0.5, 1.0, 30.0)
 
 
-def _tables(points: np.ndarray, extra_left: np.ndarray | None = None,
-            lik: float = 0.99) -> tuple[DlcTable, DlcTable]:
+def _tables(
+    points: np.ndarray, extra_left: np.ndarray | None = None, lik: float = 0.99
+) -> tuple[DlcTable, DlcTable]:
     """One frame per point (F, 3), one keypoint; optional second left candidate (F, 2)."""
     n = len(points)
     left = syn.project(points, "left")[:, None, None, :]
@@ -68,8 +70,9 @@ def _tables(points: np.ndarray, extra_left: np.ndarray | None = None,
 
 
 def test_triangulation_is_exact_on_noise_free_distorted_pixels(rng: np.random.Generator) -> None:
-    pts = np.column_stack([rng.uniform(-300, 300, 200), rng.uniform(-200, 200, 200),
-                           rng.uniform(500, 2000, 200)])
+    pts = np.column_stack(
+        [rng.uniform(-300, 300, 200), rng.uniform(-200, 200, 200), rng.uniform(500, 2000, 200)]
+    )
     tri = triangulate_views(CALIB, *_tables(pts), CHECKS)
     assert (tri.status == OK).all()
     # method A: undistort to normalised coordinates, [I|0] / [R|T], physical left frame
@@ -90,8 +93,16 @@ def test_triangulation_picks_the_pair_with_the_smallest_epipolar_error() -> None
 
 
 def test_triangulation_rejections_by_reason() -> None:
-    pts = np.array([[0.0, 0.0, 1000.0], [0.0, 0.0, 5000.0], [0.0, 0.0, -800.0],
-                    [10.0, 0.0, 1000.0], [20.0, 0.0, 1000.0], [30.0, 0.0, 1000.0]])
+    pts = np.array(
+        [
+            [0.0, 0.0, 1000.0],
+            [0.0, 0.0, 5000.0],
+            [0.0, 0.0, -800.0],
+            [10.0, 0.0, 1000.0],
+            [20.0, 0.0, 1000.0],
+            [30.0, 0.0, 1000.0],
+        ]
+    )
     left, right = _tables(pts)
     left.xy[3, 0, 0, 1] += 40.0  # far off the epipolar line
     left.xy[4, 0, 0, :] = np.nan  # missing in the left view
@@ -121,6 +132,7 @@ def test_triangulation_noise_matches_the_stereo_depth_formula(rng: np.random.Gen
 
 
 # --- rigid fitting -----------------------------------------------------------------------------
+
 
 @st.composite
 def _fit_case(draw: st.DrawFn) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -192,6 +204,7 @@ def test_leave_one_out_drops_an_outlier_marker(rng: np.random.Generator) -> None
 
 # --- gripper and initial pose ---------------------------------------------------------------------
 
+
 def test_fill_gaps_interpolates_position_and_slerps_rotation() -> None:
     n = 30
     t = np.arange(n, dtype=float)
@@ -241,12 +254,14 @@ def test_initial_pose_uses_frames_before_the_gripper_arrives() -> None:
 
 # --- end to end on exact synthetic files ----------------------------------------------------------
 
+
 def test_session_end_to_end_is_exact_on_noise_free_files(tmp_path: Path) -> None:
     truths = syn.write_lab(tmp_path, 3, seed=3, gaps={1: ((5, 9),), 2: ((10, 25),)})
     session = read_session(tmp_path)
     tp = TriangulateParams()
-    pairs = {d.demo_id: read_stereo_pair(tmp_path, d, session.calibration, tp)
-             for d in session.demos}
+    pairs = {
+        d.demo_id: read_stereo_pair(tmp_path, d, session.calibration, tp) for d in session.demos
+    }
     markers, tri_report = triangulate_demos(pairs, session.calibration, tp)
     assert tri_report["totals"]["ok"] == 3 * 40 * 5 == len(markers)
     tracks = {d.demo_id: read_demo_tracker(tmp_path, d, session.tool) for d in session.demos}
@@ -254,8 +269,10 @@ def test_session_end_to_end_is_exact_on_noise_free_files(tmp_path: Path) -> None
     for i, truth in enumerate(truths):
         row = scenes.iloc[i]
         assert np.abs(row[["x", "y", "z"]].to_numpy(float) - truth.obj_p).max() < 0.01
-        assert np.degrees(quat_angle(row[["qx", "qy", "qz", "qw"]].to_numpy(float),
-                                     truth.obj_q)) < 0.01
+        assert (
+            np.degrees(quat_angle(row[["qx", "qy", "qz", "qw"]].to_numpy(float), truth.obj_q))
+            < 0.01
+        )
         tr = traj[traj["demo_id"] == f"d{i:02d}"]
         err = np.linalg.norm(tr[["x", "y", "z"]].to_numpy() - truth.tip_p, axis=1)
         assert np.median(err) < 1e-3

@@ -44,16 +44,29 @@ def perceived(small_lab: Any) -> dict[str, Any]:
     td = pd.read_parquet(truth / "demos.parquet")
     mk = qc.marker_errors(markers, tm)
     cam = small_lab.params.camera
-    sigma = qc.depth_sigma_mm(mk["z_true"].to_numpy(), cam.focal_px, cam.baseline_mm,
-                              small_lab.params.dlc.pixel_noise_px)
-    objects = qc.object_errors(scenes, pd.read_parquet(truth / "objects.parquet"),
-                               small_lab.up_axis)
+    sigma = qc.depth_sigma_mm(
+        mk["z_true"].to_numpy(), cam.focal_px, cam.baseline_mm, small_lab.params.dlc.pixel_noise_px
+    )
+    objects = qc.object_errors(
+        scenes, pd.read_parquet(truth / "objects.parquet"), small_lab.up_axis
+    )
     grip = qc.gripper_errors(traj, pd.read_parquet(truth / "trajectories.parquet"))
     faulty = set(td.loc[td["faulty"], "demo_id"])
-    return {"session": session, "markers": markers, "tri_report": tri_report,
-            "scenes": scenes, "traj": traj, "index": index, "report": report,
-            "mk": mk, "objects": objects, "grip": grip, "tracks": tracks,
-            "stats": qc.summary(mk, objects, grip, faulty, sigma), "faulty": faulty}
+    return {
+        "session": session,
+        "markers": markers,
+        "tri_report": tri_report,
+        "scenes": scenes,
+        "traj": traj,
+        "index": index,
+        "report": report,
+        "mk": mk,
+        "objects": objects,
+        "grip": grip,
+        "tracks": tracks,
+        "stats": qc.summary(mk, objects, grip, faulty, sigma),
+        "faulty": faulty,
+    }
 
 
 def test_outputs_satisfy_their_schemas(perceived: dict[str, Any]) -> None:
@@ -93,8 +106,9 @@ def test_quirks_never_produce_a_point(perceived: dict[str, Any]) -> None:
         assert states <= {"visible", "outlier", "swap"}, states
     counts = perceived["tri_report"]["demos"]
     zero = sum(d["normalised_missing"]["left"]["zero_triplet"] for d in counts.values())
-    nan_l1 = sum(d["normalised_missing"]["left"]["nan_xy_likelihood_ge_cutoff"]
-                 for d in counts.values())
+    nan_l1 = sum(
+        d["normalised_missing"]["left"]["nan_xy_likelihood_ge_cutoff"] for d in counts.values()
+    )
     assert zero > 0 and nan_l1 > 0  # the lab does emit the quirks
 
 
@@ -108,8 +122,10 @@ def test_initial_object_poses(perceived: dict[str, Any]) -> None:
     for demo_id, demo in rep.items():
         for inst, obj in demo["objects"].items():
             assert obj["frames_used"] >= 3, (demo_id, inst)
-            assert obj["last_frame"] < (obj["reach_frame"] or 10**9) or \
-                obj["reached_before_min_frames"]
+            assert (
+                obj["last_frame"] < (obj["reach_frame"] or 10**9)
+                or obj["reached_before_min_frames"]
+            )
 
 
 def test_gripper_trajectories_and_gaps(perceived: dict[str, Any]) -> None:
@@ -118,30 +134,45 @@ def test_gripper_trajectories_and_gaps(perceived: dict[str, Any]) -> None:
     assert s["gripper_clean_median_mm"] <= 1.0 and s["gripper_clean_p95_mm"] < 1.0
     grip = perceived["grip"]
     tracks = perceived["tracks"]
-    gap_err = np.concatenate([
-        grip[grip["demo_id"] == d]["err_mm"].to_numpy()[~t.valid]
-        for d, t in tracks.items() if d not in perceived["faulty"]])
+    gap_err = np.concatenate(
+        [
+            grip[grip["demo_id"] == d]["err_mm"].to_numpy()[~t.valid]
+            for d, t in tracks.items()
+            if d not in perceived["faulty"]
+        ]
+    )
     assert len(gap_err) > 20  # the tracker does drop out
     # cubic-spline rows over drop-outs of smooth hand motion, gaps of every length included
     # (measured on small_lab seed 4242: median 0.9 mm, p95 16.6 mm — the p95 is set by the
     # few gaps of 8-14 frames during fast transport, which is why such gaps flag the demo)
     assert np.median(gap_err) < 2.0 and np.percentile(gap_err, 95) < 25.0
     flagged = {f["demo_id"] for f in perceived["report"]["flagged"]}
-    longest = {d: max(np.diff(np.flatnonzero(np.diff(np.r_[0, ~t.valid, 0].astype(int))))[::2],
-                      default=0) for d, t in tracks.items()}
+    longest = {
+        d: max(np.diff(np.flatnonzero(np.diff(np.r_[0, ~t.valid, 0].astype(int))))[::2], default=0)
+        for d, t in tracks.items()
+    }
     assert flagged == {d for d, n in longest.items() if n > FitPosesParams().max_gap_frames}
 
 
 def test_stages_run_end_to_end(small_lab: Any, tmp_path: Path) -> None:
     params = yaml.safe_load((ROOT / "params.yaml").read_text())
-    params["paths"] = {**params["paths"], "raw": str(small_lab.raw),
-                       "markers": str(tmp_path / "markers.parquet"),
-                       "demos": str(tmp_path / "demos"), "reports": str(tmp_path / "reports")}
+    params["paths"] = {
+        **params["paths"],
+        "raw": str(small_lab.raw),
+        "markers": str(tmp_path / "markers.parquet"),
+        "demos": str(tmp_path / "demos"),
+        "reports": str(tmp_path / "reports"),
+    }
     (tmp_path / "params.yaml").write_text(yaml.safe_dump(params))
     for stage in ("triangulate", "fit_poses"):
-        run = subprocess.run([sys.executable, "-m", f"stages.{stage}"], cwd=tmp_path,
-                             capture_output=True, text=True, timeout=120,
-                             env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"})
+        run = subprocess.run(
+            [sys.executable, "-m", f"stages.{stage}"],
+            cwd=tmp_path,
+            capture_output=True,
+            text=True,
+            timeout=120,
+            env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"},
+        )
         assert run.returncode == 0, run.stderr
     assert len(io.read_table(tmp_path / "demos" / "index.parquet", IndexRow)) == 30
     io.read_table(tmp_path / "markers.parquet", MarkerRow)

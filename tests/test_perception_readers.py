@@ -37,6 +37,7 @@ needs_real = pytest.mark.skipif(not REAL_FILES, reason="real third-party files n
 
 # --- real files -----------------------------------------------------------------------------
 
+
 @needs_real
 @pytest.mark.parametrize("path", REAL_FILES, ids=lambda p: p.name[:30])
 def test_real_dlc_files_parse_every_data_row(path: Path) -> None:
@@ -82,7 +83,9 @@ def test_real_dlc_names_match_the_importer_regex() -> None:
     assert ("m3v1mp4short", "DLC_effnet_b0_multi_mouseApr12shuffle1_5") in stems
     assert match_dlc_name("markers_trajectory_left_2d.csv") is None
     assert match_dlc_name("d1-leftDLC_Resnet50_taskJan1shuffle1_snapshot_best-200.csv") == (
-        "d1-left", "DLC_Resnet50_taskJan1shuffle1_snapshot_best-200")
+        "d1-left",
+        "DLC_Resnet50_taskJan1shuffle1_snapshot_best-200",
+    )
 
 
 @needs_real
@@ -102,8 +105,10 @@ def test_real_labview_log_parses() -> None:
     t1 = read_labview_txt(path, "8700449")
     assert len(t1.frame) == 48 and t1.frame[0] == 1513 and t1.valid.all()
     # scalar-first (0.409237, 0.359014, -0.033327, 0.838167) -> scalar-last
-    assert t1.q[0] == pytest.approx(np.array([0.359014, -0.033327, 0.838167, 0.409237])
-                                    / np.linalg.norm([0.409237, 0.359014, -0.033327, 0.838167]))
+    assert t1.q[0] == pytest.approx(
+        np.array([0.359014, -0.033327, 0.838167, 0.409237])
+        / np.linalg.norm([0.409237, 0.359014, -0.033327, 0.838167])
+    )
     assert t1.p[0] == pytest.approx([-211.905243, -89.277832, -1921.155518])
     t2 = read_labview_txt(path, "8700339")
     # tool 2 is zero-filled (unseen) at the start: gaps, never a pose at the origin
@@ -132,38 +137,64 @@ def _set(row: int, col: int, value: str) -> Callable[[str], str]:
         def put(cells: list[str]) -> list[str]:
             cells[col - 1] = value
             return cells
+
         return _edit_line(text, row, put)
+
     return edit
 
 
 DLC_REJECTS = [
     ("header_not_recognised", _set(1, 1, "network"), r"row 1 column 1: header rows not recognised"),
-    ("coords_not_triplet", _set(4, 4, "z2"),
-     r"row 4 column 2: coords not an exact repeat of the triplet: expected x,y,likelihood"),
-    ("columns_not_multiple_of_3",
-     lambda t: "\n".join(",".join(row.split(",")[:-1]) for row in t.splitlines()) + "\n",
-     r"row 4: column count 5 after the index is not a multiple of 3"),
-    ("duplicate_bodypart", lambda t: _set(3, 5, "a")(_set(3, 6, "a")(_set(3, 7, "a")(t))),
-     r"row 3 column 5: duplicate \(individual, bodypart\) \('cup1', 'a'\)"),
+    (
+        "coords_not_triplet",
+        _set(4, 4, "z2"),
+        r"row 4 column 2: coords not an exact repeat of the triplet: expected x,y,likelihood",
+    ),
+    (
+        "columns_not_multiple_of_3",
+        lambda t: "\n".join(",".join(row.split(",")[:-1]) for row in t.splitlines()) + "\n",
+        r"row 4: column count 5 after the index is not a multiple of 3",
+    ),
+    (
+        "duplicate_bodypart",
+        lambda t: _set(3, 5, "a")(_set(3, 6, "a")(_set(3, 7, "a")(t))),
+        r"row 3 column 5: duplicate \(individual, bodypart\) \('cup1', 'a'\)",
+    ),
     ("index_not_integer", _set(6, 1, "1.5"), r"row 6 column 1: index not integer"),
-    ("index_not_increasing", _set(7, 1, "1"),
-     r"row 7 column 1: index not strictly increasing \(frame 1 after 1\)"),
+    (
+        "index_not_increasing",
+        _set(7, 1, "1"),
+        r"row 7 column 1: index not strictly increasing \(frame 1 after 1\)",
+    ),
     ("likelihood_outside", _set(5, 7, "1.2"), r"row 5 column 7: likelihood outside \[0, 1\]"),
-    ("coordinates_outside", _set(6, 5, "2500.0"),
-     r"row 6 column 5: coordinates \(2500.0, 400.0\) outside the image"),
-    ("3d_file", lambda t: t.replace("likelihood", "z"),
-     r"row 4 column 2: a 3D file \(x,y,z\) where a 2D file"),
+    (
+        "coordinates_outside",
+        _set(6, 5, "2500.0"),
+        r"row 6 column 5: coordinates \(2500.0, 400.0\) outside the image",
+    ),
+    (
+        "3d_file",
+        lambda t: t.replace("likelihood", "z"),
+        r"row 4 column 2: a 3D file \(x,y,z\) where a 2D file",
+    ),
     ("non_numeric_cell", _set(5, 3, "abc"), r"row 5 column 3: expected a number or an empty cell"),
-    ("short_row", lambda t: _edit_line(t, 7, lambda cells: cells[:-1]),
-     r"row 7: 6 columns, expected 7"),
-    ("first_data_row_missing", lambda t: "\n".join(t.splitlines()[:4]) + "\nfoo,1,2,3,4,5,6\n",
-     r"row 5 column 1: expected the first data row"),
+    (
+        "short_row",
+        lambda t: _edit_line(t, 7, lambda cells: cells[:-1]),
+        r"row 7: 6 columns, expected 7",
+    ),
+    (
+        "first_data_row_missing",
+        lambda t: "\n".join(t.splitlines()[:4]) + "\nfoo,1,2,3,4,5,6\n",
+        r"row 5 column 1: expected the first data row",
+    ),
 ]
 
 
 @pytest.mark.parametrize(("name", "edit", "message"), DLC_REJECTS, ids=[r[0] for r in DLC_REJECTS])
-def test_dlc_reject_rules(tmp_path: Path, name: str, edit: Callable[[str], str],
-                          message: str) -> None:
+def test_dlc_reject_rules(
+    tmp_path: Path, name: str, edit: Callable[[str], str], message: str
+) -> None:
     path = tmp_path / f"{name}.csv"
     path.write_text(edit(_dlc_text()))
     with pytest.raises(DlcFormatError, match=re.escape(str(path)) + ".*" + message):
@@ -171,8 +202,10 @@ def test_dlc_reject_rules(tmp_path: Path, name: str, edit: Callable[[str], str],
 
 
 def test_dlc_single_animal_header_and_candidates(tmp_path: Path) -> None:
-    text = ("scorer,S,S,S,S,S,S\nbodyparts,m1,m1,m1,m1,m1,m1\n"
-            "coords,x,y,likelihood,x2,y2,likelihood2\n0,10,20,0.9,30,40,0.8\n1,,,0.1,50,60,0.7\n")
+    text = (
+        "scorer,S,S,S,S,S,S\nbodyparts,m1,m1,m1,m1,m1,m1\n"
+        "coords,x,y,likelihood,x2,y2,likelihood2\n0,10,20,0.9,30,40,0.8\n1,,,0.1,50,60,0.7\n"
+    )
     path = tmp_path / "single.csv"
     path.write_text(text)
     t = read_dlc_csv(path, 0.6)
@@ -182,8 +215,10 @@ def test_dlc_single_animal_header_and_candidates(tmp_path: Path) -> None:
 
 
 def test_dlc_combined_lab_header_without_scorer(tmp_path: Path) -> None:
-    text = ("individuals,cup1,cup1,cup1\nbodyparts,a,a,a\ncoords,x,y,likelihood\n"
-            "0,10,20,0.9\n1,11,21,0.95\n")
+    text = (
+        "individuals,cup1,cup1,cup1\nbodyparts,a,a,a\ncoords,x,y,likelihood\n"
+        "0,10,20,0.9\n1,11,21,0.95\n"
+    )
     path = tmp_path / "markers_trajectory_left_2d.csv"
     path.write_text(text)
     t = read_dlc_csv(path, 0.6)
@@ -193,18 +228,25 @@ def test_dlc_combined_lab_header_without_scorer(tmp_path: Path) -> None:
 
 
 def test_dlc_quirks_normalise_to_missing(tmp_path: Path) -> None:
-    rows = ["0,,,1.0,300,400,0.9",        # NaN with likelihood 1
-            "1,0.0,0.0,0.0,300,400,0.9",  # the 0,0,0 placeholder
-            "2,100,200,0.3,300,400,0.9",  # below the cut-off
-            "3,100,200,,300,400,0.9",     # no likelihood
-            "4,100,,0.9,300,400,0.9"]     # one coordinate only
+    rows = [
+        "0,,,1.0,300,400,0.9",  # NaN with likelihood 1
+        "1,0.0,0.0,0.0,300,400,0.9",  # the 0,0,0 placeholder
+        "2,100,200,0.3,300,400,0.9",  # below the cut-off
+        "3,100,200,,300,400,0.9",  # no likelihood
+        "4,100,,0.9,300,400,0.9",
+    ]  # one coordinate only
     path = tmp_path / "quirks.csv"
     path.write_text("\n".join(_dlc_text().splitlines()[:4] + rows) + "\n")
     t = read_dlc_csv(path, pcutoff=0.6, image_size=(1920, 1080))
     assert np.isnan(t.xy[:, 0]).all() and np.isnan(t.likelihood[:, 0]).all()
     assert np.isfinite(t.xy[:, 1]).all()
-    assert t.normalised == {"nan_xy": 2, "nan_xy_likelihood_ge_cutoff": 2, "zero_triplet": 1,
-                            "nan_likelihood": 1, "below_cutoff": 1}
+    assert t.normalised == {
+        "nan_xy": 2,
+        "nan_xy_likelihood_ge_cutoff": 2,
+        "zero_triplet": 1,
+        "nan_likelihood": 1,
+        "below_cutoff": 1,
+    }
 
 
 def test_dlc_pair_rules(tmp_path: Path) -> None:
@@ -215,14 +257,18 @@ def test_dlc_pair_rules(tmp_path: Path) -> None:
     left, other, short = (read_dlc_csv(p, 0.6) for p in (a, b, c))
     with pytest.raises(DlcFormatError, match=r"different individual/bodypart sets.*'z'"):
         check_stereo_pair(left, other)
-    with pytest.raises(DlcFormatError, match=r"left has 6 frames, right 3: expected a "
-                                             r"difference ≤ 1"):
+    with pytest.raises(
+        DlcFormatError,
+        match=r"left has 6 frames, right 3: expected a "
+        r"difference ≤ 1",
+    ):
         check_stereo_pair(left, short)
     _, _, dropped = check_stereo_pair(left, short, allow_truncate=True)
     assert dropped == 3
 
 
 # --- calibration and session files (formats.md §3) -------------------------------------------
+
 
 def _calib(tmp_path: Path, edit: Callable[[dict], None]) -> Path:
     syn.write_session(tmp_path)
@@ -235,46 +281,67 @@ def _calib(tmp_path: Path, edit: Callable[[dict], None]) -> Path:
 
 def _mat(key: str, values: list[float], rows: int, cols: int) -> Callable[[dict], None]:
     def edit(doc: dict) -> None:
-        doc[key] = {"type_id": "opencv-matrix", "rows": rows, "cols": cols, "dt": "d",
-                    "data": values}
+        doc[key] = {
+            "type_id": "opencv-matrix",
+            "rows": rows,
+            "cols": cols,
+            "dt": "d",
+            "data": values,
+        }
+
     return edit
 
 
 def _entry(key: str, index: int, value: float) -> Callable[[dict], None]:
     def edit(doc: dict) -> None:
         doc[key]["data"][index] = value
+
     return edit
 
 
 ROT_BAD = [1.0, 0.01, 0, 0, 1, 0, 0, 0, 1]
 REFLECT = [1.0, 0, 0, 0, 1, 0, 0, 0, -1]
 CALIB_REJECTS = [
-    ("K_shape", _mat("K1", [1400.0, 0, 960, 0, 1400, 540], 2, 3),
-     r"node 'K1': expected shape 3x3, got 2x3"),
+    (
+        "K_shape",
+        _mat("K1", [1400.0, 0, 960, 0, 1400, 540], 2, 3),
+        r"node 'K1': expected shape 3x3, got 2x3",
+    ),
     ("D_length", _mat("D1", [0.1, 0.0, 0.0], 1, 3), r"node 'D1': expected 1xn with n in"),
     ("R_shape", _mat("R", [1.0, 0, 0, 1], 2, 2), r"node 'R': expected shape 3x3"),
     ("T_shape", _mat("T", [-120.0, 0], 2, 1), r"node 'T': expected shape 3x1 or 1x3"),
     ("nan_value", _entry("K2", 0, float("nan")), r"node 'K2': data\[0\] is nan"),
     ("K_bottom_row", _entry("K1", 7, 0.5), r"node 'K1': bottom row expected \(0, 0, 1\)"),
     ("fx_not_positive", _entry("K2", 0, -1.0), r"node 'K2': expected fx > 0 and fy > 0"),
-    ("cx_outside", _entry("K1", 2, 2500.0),
-     r"node 'K1': principal point \(2500.0, 540.0\) outside"),
+    (
+        "cx_outside",
+        _entry("K1", 2, 2500.0),
+        r"node 'K1': principal point \(2500.0, 540.0\) outside",
+    ),
     ("R_not_orthonormal", _mat("R", ROT_BAD, 3, 3), r"node 'R': expected orthonormal"),
     ("R_reflection", _mat("R", REFLECT, 3, 3), r"node 'R': expected det \+1"),
-    ("T_in_metres", _mat("T", [-0.12, 0.0, 0.0], 3, 1),
-     r"node 'T': baseline ‖T‖ = 0.12 mm outside 50-500 mm \(a file in metres\?\)"),
-    ("rectified_with_distortion", lambda d: d.update(rectified=True),
-     r"field 'rectified' is true but D1/D2 are not zero"),
+    (
+        "T_in_metres",
+        _mat("T", [-0.12, 0.0, 0.0], 3, 1),
+        r"node 'T': baseline ‖T‖ = 0.12 mm outside 50-500 mm \(a file in metres\?\)",
+    ),
+    (
+        "rectified_with_distortion",
+        lambda d: d.update(rectified=True),
+        r"field 'rectified' is true but D1/D2 are not zero",
+    ),
     ("missing_field", lambda d: d.pop("image_width"), r"field 'image_width' missing"),
     ("missing_node", lambda d: d.pop("D2"), r"node 'D2': missing"),
     ("units", lambda d: d.update(units="m"), r"field 'units': expected 'mm'"),
 ]
 
 
-@pytest.mark.parametrize(("name", "edit", "message"), CALIB_REJECTS,
-                         ids=[r[0] for r in CALIB_REJECTS])
-def test_calibration_reject_rules(tmp_path: Path, name: str, edit: Callable[[dict], None],
-                                  message: str) -> None:
+@pytest.mark.parametrize(
+    ("name", "edit", "message"), CALIB_REJECTS, ids=[r[0] for r in CALIB_REJECTS]
+)
+def test_calibration_reject_rules(
+    tmp_path: Path, name: str, edit: Callable[[dict], None], message: str
+) -> None:
     path = _calib(tmp_path, edit)
     with pytest.raises(CalibrationError, match=re.escape(str(path)) + ".*" + message):
         read_calibration(path)
@@ -326,13 +393,21 @@ def test_session_file_rejects(tmp_path: Path) -> None:
         read_gripper_tool(_json(tmp_path, "g.json", {"units": "mm", "tool": "gripper"}))
 
 
-@pytest.mark.parametrize(("markers", "message"), [
-    ({"a": [0, 0, 0], "b": [1, 0, 0]}, r"templates.cup: expected ≥ 3 markers, got 2"),
-    ({"a": [0, 0, 0], "b": [10, 0, 0], "c": [20, 0.01, 0]},
-     r"templates.cup: markers are collinear"),
-    ({"a": [0, 0, 0], "b": [10, 0, 0], "c": [0, "x", 0]}, r"templates.cup.c: expected \[x, y, z\]"),
-    ({"a": [0, 0, 0], "b": [10, 0, 0], "c": [0, 10]}, r"templates.cup.c: expected \[x, y, z\]"),
-])
+@pytest.mark.parametrize(
+    ("markers", "message"),
+    [
+        ({"a": [0, 0, 0], "b": [1, 0, 0]}, r"templates.cup: expected ≥ 3 markers, got 2"),
+        (
+            {"a": [0, 0, 0], "b": [10, 0, 0], "c": [20, 0.01, 0]},
+            r"templates.cup: markers are collinear",
+        ),
+        (
+            {"a": [0, 0, 0], "b": [10, 0, 0], "c": [0, "x", 0]},
+            r"templates.cup.c: expected \[x, y, z\]",
+        ),
+        ({"a": [0, 0, 0], "b": [10, 0, 0], "c": [0, 10]}, r"templates.cup.c: expected \[x, y, z\]"),
+    ],
+)
 def test_template_rejects(tmp_path: Path, markers: dict, message: str) -> None:
     path = _json(tmp_path, "templates.json", {"units": "mm", "templates": {"cup": markers}})
     with pytest.raises(CalibrationError, match=re.escape(str(path)) + ".*" + message):
@@ -357,39 +432,64 @@ def test_demos_csv(tmp_path: Path) -> None:
 
 # --- NDI Track CSV (formats.md §4a) ------------------------------------------------------------
 
+
 def _ndi_text(n: int = 6, valid: np.ndarray | None = None) -> str:
     q = np.tile([0.0, 0.0, 0.6, 0.8], (n, 1))
     p = np.column_stack([np.arange(n) * 10.0, np.zeros(n), np.full(n, -1800.0)])
     return syn.ndi_csv(p, q, np.ones(n, bool) if valid is None else valid)
 
 
-NDI_COL = {"Tools": 1, "Frame": 3, "Time": 4, "State": 6, "Q0": 7, "Qx": 8, "Tx": 11,
-           "Error": 14}
+NDI_COL = {"Tools": 1, "Frame": 3, "Time": 4, "State": 6, "Q0": 7, "Qx": 8, "Tx": 11, "Error": 14}
 NDI_REJECTS = [
-    ("missing_column", lambda t: t.replace(",Error,", ",Err,", 1),
-     r"row 1: required column 'Error' missing in tool block 1"),
-    ("unknown_state", _set(3, NDI_COL["State"], "Lost"),
-     r"row 3 column State: unknown state 'Lost'"),
-    ("tool_count", _set(4, NDI_COL["Tools"], "2"),
-     r"row 4 column Tools: tool count 2 disagrees with the header's 1 tool blocks"),
-    ("quat_not_unit", _set(2, NDI_COL["Q0"], "0.9"),
-     r"row 2 column Q0: quaternion norm 1.0816.*expected 1 ± 0.001"),
-    ("zero_quat", lambda t: _set(5, 7, "0")(_set(5, 8, "0")(_set(5, 9, "0")(_set(5, 10, "0")(t)))),
-     r"row 5 column Q0: a zero quaternion in an OK row"),
-    ("frame_duplicated", _set(4, NDI_COL["Frame"], "105"),
-     r"row 4 column Frame: frame numbers duplicated \(105 after 105"),
-    ("frame_backwards", _set(4, NDI_COL["Frame"], "90"),
-     r"row 4 column Frame: frame numbers non-monotonic \(90 after 105"),
-    ("time_backwards", _set(5, NDI_COL["Time"], "1600000000.0"),
-     r"row 5 column Time \[sec\]: timestamp goes backwards"),
+    (
+        "missing_column",
+        lambda t: t.replace(",Error,", ",Err,", 1),
+        r"row 1: required column 'Error' missing in tool block 1",
+    ),
+    (
+        "unknown_state",
+        _set(3, NDI_COL["State"], "Lost"),
+        r"row 3 column State: unknown state 'Lost'",
+    ),
+    (
+        "tool_count",
+        _set(4, NDI_COL["Tools"], "2"),
+        r"row 4 column Tools: tool count 2 disagrees with the header's 1 tool blocks",
+    ),
+    (
+        "quat_not_unit",
+        _set(2, NDI_COL["Q0"], "0.9"),
+        r"row 2 column Q0: quaternion norm 1.0816.*expected 1 ± 0.001",
+    ),
+    (
+        "zero_quat",
+        lambda t: _set(5, 7, "0")(_set(5, 8, "0")(_set(5, 9, "0")(_set(5, 10, "0")(t)))),
+        r"row 5 column Q0: a zero quaternion in an OK row",
+    ),
+    (
+        "frame_duplicated",
+        _set(4, NDI_COL["Frame"], "105"),
+        r"row 4 column Frame: frame numbers duplicated \(105 after 105",
+    ),
+    (
+        "frame_backwards",
+        _set(4, NDI_COL["Frame"], "90"),
+        r"row 4 column Frame: frame numbers non-monotonic \(90 after 105",
+    ),
+    (
+        "time_backwards",
+        _set(5, NDI_COL["Time"], "1600000000.0"),
+        r"row 5 column Time \[sec\]: timestamp goes backwards",
+    ),
     ("not_a_number", _set(3, NDI_COL["Qx"], "abc"), r"row 3 column Qx: expected a number"),
     ("no_tools_header", _set(1, 1, "Tool"), r"row 1 column 1: expected 'Tools'"),
 ]
 
 
 @pytest.mark.parametrize(("name", "edit", "message"), NDI_REJECTS, ids=[r[0] for r in NDI_REJECTS])
-def test_ndi_reject_rules(tmp_path: Path, name: str, edit: Callable[[str], str],
-                          message: str) -> None:
+def test_ndi_reject_rules(
+    tmp_path: Path, name: str, edit: Callable[[str], str], message: str
+) -> None:
     path = tmp_path / f"{name}.csv"
     path.write_text(edit(_ndi_text()))
     with pytest.raises(NdiFormatError, match=re.escape(str(path)) + ".*" + message):
@@ -415,9 +515,11 @@ def test_ndi_sentinel_and_states_are_gaps(tmp_path: Path) -> None:
 
 # --- LabVIEW .txt (formats.md §4c) ---------------------------------------------------------------
 
-LABVIEW_HEAD = ("Tool 1 :C:\\NDI\\8700449.rom\r\nTool 2 :C:\\NDI\\8700339.rom\r\n"
-                "YCB Object No.:1\r\nFrame No: TimeStamp--Tool 1, 2: Tx,Ty, Tz, Q0, Qx, Qy, Qz\r\n"
-                "Measurement Completed for 1/2/2022 at 3:04 PM.\r\n\r\n")
+LABVIEW_HEAD = (
+    "Tool 1 :C:\\NDI\\8700449.rom\r\nTool 2 :C:\\NDI\\8700339.rom\r\n"
+    "YCB Object No.:1\r\nFrame No: TimeStamp--Tool 1, 2: Tx,Ty, Tz, Q0, Qx, Qy, Qz\r\n"
+    "Measurement Completed for 1/2/2022 at 3:04 PM.\r\n\r\n"
+)
 SEEN = "1.0, 2.0, -1800.0, 0.8, 0.0, 0.6, 0.0"
 ZERO = "0.000000, 0.000000, 0.000000,  0.000000, 0.000000, 0.000000, 0.000000"
 
@@ -427,8 +529,11 @@ def _lv_line(frame: int, second: int, t1: str, t2: str) -> str:
 
 
 def test_labview_both_out_of_volume_and_zero_filled(tmp_path: Path) -> None:
-    body = ("Frame 10, 2022-01-02-15-04-01.000000, Both Rigid bodies out of volume?\r\n"
-            + _lv_line(13, 2, SEEN, ZERO) + _lv_line(16, 3, ZERO, SEEN))
+    body = (
+        "Frame 10, 2022-01-02-15-04-01.000000, Both Rigid bodies out of volume?\r\n"
+        + _lv_line(13, 2, SEEN, ZERO)
+        + _lv_line(16, 3, ZERO, SEEN)
+    )
     path = tmp_path / "d1-2022-01-02-15-04-05.txt"
     path.write_text(LABVIEW_HEAD + body, newline="")
     t1 = read_labview_txt(path, "8700449")
@@ -439,17 +544,28 @@ def test_labview_both_out_of_volume_and_zero_filled(tmp_path: Path) -> None:
     assert t2.valid.tolist() == [False, False, True]
 
 
-@pytest.mark.parametrize(("body", "message"), [
-    (_lv_line(13, 2, SEEN, ZERO) + _lv_line(13, 3, SEEN, ZERO),
-     r"row 8 column 1: frame numbers duplicated"),
-    (_lv_line(13, 5, SEEN, ZERO) + _lv_line(16, 3, SEEN, ZERO),
-     r"row 8 column 2: timestamp goes backwards"),
-    (_lv_line(13, 2, "1.0, 2.0, 3.0, 0.5, 0.0, 0.0, 0.0", ZERO),
-     r"row 7 column 7: quaternion norm 0.500000"),
-    ("Frame 13, 2022-01-02-15-04-02.0, Tool  1, 1.0, 2.0\r\n", r"row 7: expected 18 fields"),
-    ("Frame 13, yesterday, Both Rigid bodies out of volume?\r\n",
-     r"row 7 column 2: expected a timestamp"),
-])
+@pytest.mark.parametrize(
+    ("body", "message"),
+    [
+        (
+            _lv_line(13, 2, SEEN, ZERO) + _lv_line(13, 3, SEEN, ZERO),
+            r"row 8 column 1: frame numbers duplicated",
+        ),
+        (
+            _lv_line(13, 5, SEEN, ZERO) + _lv_line(16, 3, SEEN, ZERO),
+            r"row 8 column 2: timestamp goes backwards",
+        ),
+        (
+            _lv_line(13, 2, "1.0, 2.0, 3.0, 0.5, 0.0, 0.0, 0.0", ZERO),
+            r"row 7 column 7: quaternion norm 0.500000",
+        ),
+        ("Frame 13, 2022-01-02-15-04-02.0, Tool  1, 1.0, 2.0\r\n", r"row 7: expected 18 fields"),
+        (
+            "Frame 13, yesterday, Both Rigid bodies out of volume?\r\n",
+            r"row 7 column 2: expected a timestamp",
+        ),
+    ],
+)
 def test_labview_rejects(tmp_path: Path, body: str, message: str) -> None:
     path = tmp_path / "d1.txt"
     path.write_text(LABVIEW_HEAD + body, newline="")

@@ -54,8 +54,7 @@ def test_every_demo_lands_on_the_reference_timeline(rng: np.random.Generator) ->
     assert {d["demo_id"] for d in report["demos"]} == set(demos.demo_ids)
 
 
-def test_a_time_stretched_copy_is_mapped_back_onto_the_reference(
-        rng: np.random.Generator) -> None:
+def test_a_time_stretched_copy_is_mapped_back_onto_the_reference(rng: np.random.Generator) -> None:
     demos, _ = make_demos(rng, {"a": 3}, n_range=(60, 60))
     demos = with_train_split(demos)
     assert demos.trajectories is not None
@@ -66,12 +65,24 @@ def test_a_time_stretched_copy_is_mapped_back_onto_the_reference(
     frame.insert(0, "t", np.arange(90) / 12.5)
     frame.insert(0, "step", np.arange(90))
     frame.insert(0, "demo_id", "a_slow")
-    idx = pd.concat([demos.index, demos.index.iloc[[0]].assign(
-        demo_id="a_slow", source_demo="a_slow", n_steps=90, split="val")], ignore_index=True)
-    scenes = pd.concat([demos.scenes, demos.scenes[demos.scenes["demo_id"] == "a_000"].assign(
-        demo_id="a_slow")], ignore_index=True)
-    both = DemoSet(index=idx, scenes=scenes,
-                   trajectories=pd.concat([demos.trajectories, frame], ignore_index=True))
+    idx = pd.concat(
+        [
+            demos.index,
+            demos.index.iloc[[0]].assign(
+                demo_id="a_slow", source_demo="a_slow", n_steps=90, split="val"
+            ),
+        ],
+        ignore_index=True,
+    )
+    scenes = pd.concat(
+        [demos.scenes, demos.scenes[demos.scenes["demo_id"] == "a_000"].assign(demo_id="a_slow")],
+        ignore_index=True,
+    )
+    both = DemoSet(
+        index=idx,
+        scenes=scenes,
+        trajectories=pd.concat([demos.trajectories, frame], ignore_index=True),
+    )
     aligned, report = align_demos(both, AlignParams())
     assert report["tasks"]["a"]["reference"] == ref_id
     assert aligned.trajectories is not None
@@ -94,8 +105,11 @@ def test_ratio_above_two_is_dropped_or_resampled(rng: np.random.Generator) -> No
     frame.insert(0, "demo_id", long_id)
     idx = demos.index.copy()
     idx.loc[idx["demo_id"] == long_id, "n_steps"] = 100
-    demos = DemoSet(index=idx, scenes=demos.scenes, trajectories=pd.concat(
-        [traj[traj["demo_id"] != long_id], frame], ignore_index=True))
+    demos = DemoSet(
+        index=idx,
+        scenes=demos.scenes,
+        trajectories=pd.concat([traj[traj["demo_id"] != long_id], frame], ignore_index=True),
+    )
 
     aligned, report = align_demos(demos, AlignParams(on_ratio="drop"))
     AlignReport.model_validate(report)
@@ -133,8 +147,11 @@ def test_method_none_passes_phase_aligned_data_through(rng: np.random.Generator)
     traj = demos.trajectories.copy()
     traj.loc[traj["step"] == 5, "t"] = traj.loc[traj["step"] == 4, "t"].to_numpy()  # dt = 0
     repeated = replace(demos, trajectories=traj)
-    with pytest.raises(ValueError, match=r"align: reference 'a_001': times must increase; "
-                                         r"step 5"):
+    with pytest.raises(
+        ValueError,
+        match=r"align: reference 'a_001': times must increase; "
+        r"step 5",
+    ):
         align_demos(repeated, AlignParams())
     out, report = align_demos(repeated, AlignParams(method="none"))
     AlignReport.model_validate(report)

@@ -23,8 +23,9 @@ XYZ = ["x", "y", "z"]
 Q = ["qx", "qy", "qz", "qw"]
 
 
-def train_demos(rng: np.random.Generator, tasks: dict[str, int],
-                position_only: tuple[str, ...] = ()) -> DemoSet:
+def train_demos(
+    rng: np.random.Generator, tasks: dict[str, int], position_only: tuple[str, ...] = ()
+) -> DemoSet:
     demos, _ = make_demos(rng, tasks, position_only=position_only)
     split = np.where(np.arange(len(demos)) % 3 == 2, "val", "train")
     return normalise_demos(replace(demos, index=demos.index.assign(split=split)))[0]
@@ -35,8 +36,9 @@ class Arrays:
 
     def __init__(self, demos: DemoSet) -> None:
         assert demos.trajectories is not None
-        self.scene = {str(k): v.sort_values("individual")
-                      for k, v in demos.scenes.groupby("demo_id")}
+        self.scene = {
+            str(k): v.sort_values("individual") for k, v in demos.scenes.groupby("demo_id")
+        }
         traj = demos.trajectories
         cut = np.flatnonzero(traj["step"].to_numpy() == 0)[1:]
         ids = traj["demo_id"].to_numpy()[np.r_[0, cut]]
@@ -130,8 +132,10 @@ def test_angle_and_point_distributions(rng: np.random.Generator) -> None:
 
     full = augment_demos(demos, AugmentParams(copies=300), "y", np.random.default_rng(4))
     _, angles = recover_draws(full, up)
-    assert sps.kstest(np.mod(np.rad2deg(angles), 360.0), sps.uniform(loc=0, scale=360).cdf
-                      ).pvalue > 1e-3
+    assert (
+        sps.kstest(np.mod(np.rad2deg(angles), 360.0), sps.uniform(loc=0, scale=360).cdf).pvalue
+        > 1e-3
+    )
 
 
 def test_augment_is_seeded(rng: np.random.Generator) -> None:

@@ -108,8 +108,11 @@ def test_ratio_above_two_is_refused_with_a_clear_message() -> None:
     a = np.zeros(11)
     dtw(a, np.zeros(21))  # duration ratio exactly 2: admissible
     assert duration_ratio(11, 22) == pytest.approx(2.1)
-    with pytest.raises(DTWRatioError, match=r"reference length 11 and demo length 22 have "
-                                            r"duration ratio 2\.100 > 2"):
+    with pytest.raises(
+        DTWRatioError,
+        match=r"reference length 11 and demo length 22 have "
+        r"duration ratio 2\.100 > 2",
+    ):
         dtw(a, np.zeros(22))
     with pytest.raises(DTWRatioError, match="duration ratio"):
         dtw(np.zeros(22), a)
@@ -122,15 +125,15 @@ def test_recovered_warp_matches_the_true_warp() -> None:
     be exact (the warp itself reshapes the speed profile), so the tolerance is: per demo a
     mean error ≤ 3 steps and a max ≤ 8 steps (at 12.5 Hz: 0.24 s, 0.64 s, demos of 60–100
     steps), and over all demos less than half the error of the linear time map."""
-    demos, phases = make_demos(np.random.default_rng(11), {"a": 8}, n_range=(60, 100),
-                               noise_mm=0.0)
+    demos, phases = make_demos(np.random.default_rng(11), {"a": 8}, n_range=(60, 100), noise_mm=0.0)
     assert demos.trajectories is not None
     groups = dict(tuple(demos.trajectories.groupby("demo_id")))
     ref_id = "a_000"
 
     def speed(d: str) -> np.ndarray:
-        return gripper_speed(groups[d][["x", "y", "z"]].to_numpy(), groups[d]["t"].to_numpy(),
-                             "per_duration")
+        return gripper_speed(
+            groups[d][["x", "y", "z"]].to_numpy(), groups[d]["t"].to_numpy(), "per_duration"
+        )
 
     errors, linear_errors = [], []
     n = len(phases[ref_id])

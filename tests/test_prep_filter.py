@@ -57,8 +57,10 @@ def test_masked_outlier_is_found_only_by_the_second_pass(rng: np.random.Generato
 def test_per_axis_criterion_finds_the_same_outlier(rng: np.random.Generator) -> None:
     demos, _ = make_demos(rng, {"a": 20})
     demos = shift_start(demos, "a_005", np.array([0.0, 0.0, -600.0]))
-    for params, n_z in ((FilterParams(criterion="euclidean"), 1),
-                        (FilterParams(criterion="per_axis"), 3)):
+    for params, n_z in (
+        (FilterParams(criterion="euclidean"), 1),
+        (FilterParams(criterion="per_axis"), 3),
+    ):
         _, report = filter_demos(demos, {}, params, np.random.default_rng(0))
         assert [d["demo_id"] for d in report["dropped"]] == ["a_005"]
         assert len(report["dropped"][0]["z_start"]) == n_z
@@ -70,8 +72,10 @@ def test_leave_one_out_finds_a_lone_outlier_among_ten(rng: np.random.Generator) 
     demos = shift_start(demos, "a_004", np.array([5000.0, 0.0, 0.0]))
     _, report = filter_demos(demos, {}, FilterParams(), np.random.default_rng(0))
     assert [d["demo_id"] for d in report["dropped"]] == ["a_004"]
-    for params in (FilterParams(criterion="euclidean", leave_one_out=False),
-                   FilterParams(criterion="per_axis", leave_one_out=False)):
+    for params in (
+        FilterParams(criterion="euclidean", leave_one_out=False),
+        FilterParams(criterion="per_axis", leave_one_out=False),
+    ):
         _, report = filter_demos(demos, {}, params, np.random.default_rng(0))
         assert report["dropped"] == []
         traj = demos.trajectories
@@ -92,8 +96,14 @@ def test_sanity_rules_and_report_counts_add_up(rng: np.random.Generator) -> None
     idx = demos.index
     short = idx.loc[idx["n_steps"] < 10, "demo_id"].tolist()
     victim = idx.loc[(idx["n_steps"] >= 10) & (idx["task"] == "b"), "demo_id"].iloc[0]
-    flagged = flagged_from_report({"flagged": [{"demo_id": victim, "reason": "tracker gap 40 "
-                                                "frames"}, {"demo_id": "zzz", "reason": "x"}]})
+    flagged = flagged_from_report(
+        {
+            "flagged": [
+                {"demo_id": victim, "reason": "tracker gap 40 frames"},
+                {"demo_id": "zzz", "reason": "x"},
+            ]
+        }
+    )
     kept, report = filter_demos(demos, flagged, FilterParams(), np.random.default_rng(0))
     checked = FilterReport.model_validate(report)
     reasons = {d["demo_id"]: d["reason"] for d in report["dropped"]}

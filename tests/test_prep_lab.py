@@ -33,8 +33,9 @@ def test_filter_catches_the_injected_faults(lab_demos) -> None:
     dropped = {d["demo_id"]: d["reason"] for d in report["dropped"]}
     recall = len(faulty & set(dropped)) / len(faulty)
     assert recall >= 0.9, sorted(faulty - set(dropped))
-    clean_outliers = pd.Series([d for d, r in dropped.items()
-                                if r == "outlier" and d not in faulty], dtype=object)
+    clean_outliers = pd.Series(
+        [d for d, r in dropped.items() if r == "outlier" and d not in faulty], dtype=object
+    )
     task_of = truth.set_index("demo_id")["task"]
     per_task = clean_outliers.map(task_of).value_counts()
     assert (per_task <= 1).all(), per_task.to_dict()
@@ -91,14 +92,19 @@ def test_preprocessing_chain_on_the_lab(lab_demos, tmp_path: Path) -> None:
         assert (lengths == info["n_steps"]).all()
         assert filtered.index.set_index("demo_id").at[info["reference"], "split"] == "train"
     normalised, stats = normalise_demos(aligned)
-    augmented = augment_demos(normalised, AugmentParams(copies=2), lab_demos.up_axis,
-                              np.random.default_rng(0))
+    augmented = augment_demos(
+        normalised, AugmentParams(copies=2), lab_demos.up_axis, np.random.default_rng(0)
+    )
     n_train = int((normalised.index["split"] == "train").sum())
     assert len(augmented) == 3 * n_train
     copies = augmented.index[augmented.index["source"] == "augment"]
     assert set(copies["source_demo"]) == set(normalised.split("train").demo_ids)
     assert stats == normalised.stats == augmented.stats
-    for name, out in (("filtered", filtered), ("aligned", aligned),
-                      ("normalised", normalised), ("augmented", augmented)):
+    for name, out in (
+        ("filtered", filtered),
+        ("aligned", aligned),
+        ("normalised", normalised),
+        ("augmented", augmented),
+    ):
         out.write(tmp_path / name)  # validates every table against its contract
         assert len(DemoSet.read(tmp_path / name)) == len(out)

@@ -15,8 +15,11 @@ from .test_prep_synth import make_demos
 
 def split_demos(rng: np.random.Generator) -> DemoSet:
     demos, _ = make_demos(rng, {"a": 8, "b": 6})
-    split = np.where(np.arange(len(demos)) % 4 == 0, "test",
-                     np.where(np.arange(len(demos)) % 4 == 1, "val", "train"))
+    split = np.where(
+        np.arange(len(demos)) % 4 == 0,
+        "test",
+        np.where(np.arange(len(demos)) % 4 == 1, "val", "train"),
+    )
     return replace(demos, index=demos.index.assign(split=split))
 
 
@@ -29,8 +32,9 @@ def test_inverse_is_exact_and_quaternions_untouched(rng: np.random.Generator) ->
         back = out.to_world()
         assert back.trajectories is not None
         cols = ["x", "y", "z"]
-        np.testing.assert_allclose(back.trajectories[cols], demos.trajectories[cols], rtol=0,
-                                   atol=1e-9)
+        np.testing.assert_allclose(
+            back.trajectories[cols], demos.trajectories[cols], rtol=0, atol=1e-9
+        )
         np.testing.assert_allclose(back.scenes[cols], demos.scenes[cols], rtol=0, atol=1e-9)
         q = ["qx", "qy", "qz", "qw"]
         np.testing.assert_array_equal(out.trajectories[q], demos.trajectories[q])
@@ -51,8 +55,11 @@ def test_train_positions_are_z_scored_isotropically(rng: np.random.Generator) ->
     # one scale on every axis: distances shrink by exactly 1 / scale
     a = demos.trajectories[["x", "y", "z"]].to_numpy()
     b = out.trajectories[["x", "y", "z"]].to_numpy()
-    np.testing.assert_allclose(np.linalg.norm(b[1:] - b[:-1], axis=1) * stats.scale,
-                               np.linalg.norm(a[1:] - a[:-1], axis=1), rtol=1e-9)
+    np.testing.assert_allclose(
+        np.linalg.norm(b[1:] - b[:-1], axis=1) * stats.scale,
+        np.linalg.norm(a[1:] - a[:-1], axis=1),
+        rtol=1e-9,
+    )
 
 
 def test_stats_depend_only_on_the_train_split(rng: np.random.Generator) -> None:
@@ -64,13 +71,13 @@ def test_stats_depend_only_on_the_train_split(rng: np.random.Generator) -> None:
     traj.loc[traj["demo_id"].isin(held_out), "x"] += 5000.0
     scenes = demos.scenes.copy()
     scenes.loc[scenes["demo_id"].isin(held_out), "z"] -= 3000.0
-    _, stats_moved = normalise_demos(replace(demos, trajectories=traj, scenes=scenes),
-                                     "trajectories+scenes")
+    _, stats_moved = normalise_demos(
+        replace(demos, trajectories=traj, scenes=scenes), "trajectories+scenes"
+    )
     assert stats_moved == stats
     train_id = demos.index.loc[demos.index["split"] == "train", "demo_id"].iloc[0]
     traj.loc[traj["demo_id"] == train_id, "x"] += 50.0
-    _, stats_train_moved = normalise_demos(replace(demos, trajectories=traj),
-                                           "trajectories+scenes")
+    _, stats_train_moved = normalise_demos(replace(demos, trajectories=traj), "trajectories+scenes")
     assert stats_train_moved != stats
 
 

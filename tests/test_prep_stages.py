@@ -24,8 +24,10 @@ def test_stages_filter_to_augment(tmp_path: Path, monkeypatch: pytest.MonkeyPatc
     shutil.copy(ROOT / "params.yaml", tmp_path / "params.yaml")
     demos, _ = make_demos(np.random.default_rng(2), {"a": 12, "b": 9}, position_only=("b",))
     demos.write(tmp_path / "data" / "demos")
-    io.write_json({"flagged": [{"demo_id": "a_001", "reason": "tracker_gap", "detail": "x"}]},
-                  tmp_path / "reports" / "perception.json")
+    io.write_json(
+        {"flagged": [{"demo_id": "a_001", "reason": "tracker_gap", "detail": "x"}]},
+        tmp_path / "reports" / "perception.json",
+    )
     monkeypatch.chdir(tmp_path)
     for stage in (filter_stage, align, normalise, augment):
         stage.main()
@@ -33,8 +35,9 @@ def test_stages_filter_to_augment(tmp_path: Path, monkeypatch: pytest.MonkeyPatc
     assert f_report.n_input == 21 and f_report.dropped_by_reason["flagged_upstream"] == 1
     a_report = AlignReport.model_validate(io.read_json("reports/align.json"))
     assert a_report.n_input == f_report.n_kept
-    stats = NormStats.from_json(StatsFile.model_validate(
-        io.read_json("data/normalised/stats.json")).model_dump())
+    stats = NormStats.from_json(
+        StatsFile.model_validate(io.read_json("data/normalised/stats.json")).model_dump()
+    )
     normalised = DemoSet.read("data/normalised", stats=stats)
     augmented = DemoSet.read("data/augmented", stats=stats)
     copies = io.read_params_file("params.yaml")["augment"]["copies"]
@@ -43,11 +46,16 @@ def test_stages_filter_to_augment(tmp_path: Path, monkeypatch: pytest.MonkeyPatc
     back = normalised.to_world()
     aligned = DemoSet.read("data/aligned")
     assert back.trajectories is not None and aligned.trajectories is not None
-    np.testing.assert_allclose(back.trajectories[["x", "y", "z"]],
-                               aligned.trajectories[["x", "y", "z"]], atol=1e-9)
+    np.testing.assert_allclose(
+        back.trajectories[["x", "y", "z"]], aligned.trajectories[["x", "y", "z"]], atol=1e-9
+    )
 
     # without a perception report nothing is flagged
     Path("reports/perception.json").unlink()
     filter_stage.main()
-    assert FilterReport.model_validate(io.read_json("reports/filter.json")
-                                       ).dropped_by_reason["flagged_upstream"] == 0
+    assert (
+        FilterReport.model_validate(io.read_json("reports/filter.json")).dropped_by_reason[
+            "flagged_upstream"
+        ]
+        == 0
+    )

@@ -37,9 +37,13 @@ def random_phase(n: int, rng: np.random.Generator) -> np.ndarray:
     return phi / phi[-1]
 
 
-def make_demos(rng: np.random.Generator, tasks: dict[str, int], n_range: tuple[int, int] = (60, 90),
-               noise_mm: float = 2.0, position_only: tuple[str, ...] = ()
-               ) -> tuple[DemoSet, dict[str, np.ndarray]]:
+def make_demos(
+    rng: np.random.Generator,
+    tasks: dict[str, int],
+    n_range: tuple[int, int] = (60, 90),
+    noise_mm: float = 2.0,
+    position_only: tuple[str, ...] = (),
+) -> tuple[DemoSet, dict[str, np.ndarray]]:
     """A world-mm DemoSet with `tasks[name]` demos per task, two objects per scene (the
     second position-only), and the true phase (T,) of every demo."""
     index, scenes, trajs, phases = [], [], [], {}
@@ -52,8 +56,10 @@ def make_demos(rng: np.random.Generator, tasks: dict[str, int], n_range: tuple[i
             pos = canonical_path(phi, 100 + k) + rng.normal(0, noise_mm, 3)
             has_q = task not in position_only
             if has_q:
-                q = quat_multiply(quat_about_axis(np.array([0.0, 1.0, 0.0]), 2 * np.pi * phi),
-                                  quat_normalise(np.array([0.1, 0.2, 0.0, 1.0])))
+                q = quat_multiply(
+                    quat_about_axis(np.array([0.0, 1.0, 0.0]), 2 * np.pi * phi),
+                    quat_normalise(np.array([0.1, 0.2, 0.0, 1.0])),
+                )
             else:
                 q = np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))
             frame = pd.DataFrame(np.hstack([pos, q]), columns=POSE)
@@ -63,18 +69,45 @@ def make_demos(rng: np.random.Generator, tasks: dict[str, int], n_range: tuple[i
             trajs.append(frame)
             yaw = rng.uniform(0, 2 * np.pi)
             q_obj = quat_about_axis(np.array([0.0, 1.0, 0.0]), yaw)
-            for name, obj_type, obj_q, known in (("cup1", "cup", q_obj, True),
-                                                  ("puck1", "puck", np.array([0, 0, 0, 1.0]),
-                                                   False)):
+            for name, obj_type, obj_q, known in (
+                ("cup1", "cup", q_obj, True),
+                ("puck1", "puck", np.array([0, 0, 0, 1.0]), False),
+            ):
                 p = ORIGIN + rng.uniform(-200, 200, 3)
-                scenes.append({"demo_id": demo_id, "individual": name, "object_type": obj_type,
-                               "x": p[0], "y": p[1], "z": p[2], "qx": obj_q[0], "qy": obj_q[1],
-                               "qz": obj_q[2], "qw": obj_q[3], "has_orientation": known,
-                               "fit_rms_mm": 0.5, "n_markers": 4, "n_frames": 10})
-            index.append({"demo_id": demo_id, "task": task, "n_steps": n, "split": "unassigned",
-                          "source": "simulate", "source_demo": demo_id, "has_orientation": has_q})
-    return DemoSet(index=pd.DataFrame(index), scenes=pd.DataFrame(scenes),
-                   trajectories=pd.concat(trajs, ignore_index=True)), phases
+                scenes.append(
+                    {
+                        "demo_id": demo_id,
+                        "individual": name,
+                        "object_type": obj_type,
+                        "x": p[0],
+                        "y": p[1],
+                        "z": p[2],
+                        "qx": obj_q[0],
+                        "qy": obj_q[1],
+                        "qz": obj_q[2],
+                        "qw": obj_q[3],
+                        "has_orientation": known,
+                        "fit_rms_mm": 0.5,
+                        "n_markers": 4,
+                        "n_frames": 10,
+                    }
+                )
+            index.append(
+                {
+                    "demo_id": demo_id,
+                    "task": task,
+                    "n_steps": n,
+                    "split": "unassigned",
+                    "source": "simulate",
+                    "source_demo": demo_id,
+                    "has_orientation": has_q,
+                }
+            )
+    return DemoSet(
+        index=pd.DataFrame(index),
+        scenes=pd.DataFrame(scenes),
+        trajectories=pd.concat(trajs, ignore_index=True),
+    ), phases
 
 
 def test_builder_makes_valid_artifacts(rng: np.random.Generator) -> None:

@@ -29,22 +29,28 @@ def make_project(root: Path, models: dict[str, object]) -> DemoSet:
     val = synthetic_demos(2, rng, "val", prefix="v")
     assert train.trajectories is not None and val.trajectories is not None
     stats = fit_stats(train.trajectories)
-    both = DemoSet(pd.concat([train.index, val.index], ignore_index=True),
-                   pd.concat([train.scenes, val.scenes], ignore_index=True),
-                   pd.concat([train.trajectories, val.trajectories], ignore_index=True))
+    both = DemoSet(
+        pd.concat([train.index, val.index], ignore_index=True),
+        pd.concat([train.scenes, val.scenes], ignore_index=True),
+        pd.concat([train.trajectories, val.trajectories], ignore_index=True),
+    )
     both.to_normalised(stats).write(root / "data/normalised")
     io.write_json(stats.to_json(), root / "data/normalised/stats.json")
     train.to_normalised(stats).write(root / "data/augmented")
-    (root / "params.yaml").write_text(yaml.safe_dump({
-        "paths": {}, "train": {"seed": 3, "threads": 1, "progress": False},
-        "models": models}))
+    (root / "params.yaml").write_text(
+        yaml.safe_dump(
+            {"paths": {}, "train": {"seed": 3, "threads": 1, "progress": False}, "models": models}
+        )
+    )
     return val
 
 
-def test_train_stage_fits_saves_logs_and_resumes(tmp_path: Path,
-                                                  monkeypatch: pytest.MonkeyPatch) -> None:
-    val = make_project(tmp_path, {"tp_transformer": {**TINY, "max_epochs": 4,
-                                                     "checkpoint_every": 2}})
+def test_train_stage_fits_saves_logs_and_resumes(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    val = make_project(
+        tmp_path, {"tp_transformer": {**TINY, "max_epochs": 4, "checkpoint_every": 2}}
+    )
     monkeypatch.chdir(tmp_path)
     main(["tp_transformer"])
     model = TPTransformer.load("models/tp_transformer")
@@ -53,7 +59,8 @@ def test_train_stage_fits_saves_logs_and_resumes(tmp_path: Path,
     curve = pd.read_csv("dvclive/tp_transformer/plots/metrics/val_ade_mm.tsv", sep="\t")
     assert list(curve["step"]) == [0, 1, 2, 3]
     assert curve["val_ade_mm"].to_numpy() == pytest.approx(
-        [h["val_ade_mm"] for h in model.history_])
+        [h["val_ade_mm"] for h in model.history_]
+    )
     for metric in ("train_loss", "val_ndq", "lr"):
         assert Path(f"dvclive/tp_transformer/plots/metrics/{metric}.tsv").exists()
     summary = io.read_json("dvclive/tp_transformer/metrics.json")
@@ -70,8 +77,9 @@ def test_train_stage_fits_saves_logs_and_resumes(tmp_path: Path,
     assert rerun_curve.equals(curve)
 
 
-def test_train_stage_is_generic_and_validates_params(tmp_path: Path,
-                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+def test_train_stage_is_generic_and_validates_params(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     class ConstantConfig(BaseModel):
         model_config = ConfigDict(extra="forbid")
         offset: float = 0.0
@@ -111,8 +119,11 @@ def test_train_stage_is_generic_and_validates_params(tmp_path: Path,
         fit_s = pd.read_csv("dvclive/test_constant/plots/metrics/fit_s.tsv", sep="\t")
         assert len(fit_s) == 1 and fit_s["fit_s"].iloc[0] >= 0  # every model has a plot dir
         assert io.read_json("models/checkpoints/test_constant/run.json")["n_train"] == 6
-        (tmp_path / "params.yaml").write_text(yaml.safe_dump({
-            "paths": {}, "train": {"seed": 0}, "models": {"test_constant": {"ofset": 1}}}))
+        (tmp_path / "params.yaml").write_text(
+            yaml.safe_dump(
+                {"paths": {}, "train": {"seed": 0}, "models": {"test_constant": {"ofset": 1}}}
+            )
+        )
         with pytest.raises(ValueError, match=r"models\.test_constant\.ofset"):
             main(["test_constant"])
         with pytest.raises(KeyError, match="not registered"):

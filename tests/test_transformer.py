@@ -27,14 +27,26 @@ TASKS = {  # task -> (objects in the scene, n_steps): different lengths and obje
     "pick": (("cup", "block"), 12),
     "stack": (("cup", "block", "plate"), 16),
 }
-TINY: dict[str, object] = {"d_model": 16, "n_heads": 2, "n_encoder_layers": 1,
-                           "n_decoder_layers": 1, "d_ff": 32, "dropout": 0.0, "batch_size": 4,
-                           "checkpoint_every": 1}
+TINY: dict[str, object] = {
+    "d_model": 16,
+    "n_heads": 2,
+    "n_encoder_layers": 1,
+    "n_decoder_layers": 1,
+    "d_ff": 32,
+    "dropout": 0.0,
+    "batch_size": 4,
+    "checkpoint_every": 1,
+}
 
 
-def synthetic_demos(n_per_task: int, rng: np.random.Generator, split: str = "train",
-                    orientation: bool = True, prefix: str = "d",
-                    lengths: dict[str, int] | None = None) -> DemoSet:
+def synthetic_demos(
+    n_per_task: int,
+    rng: np.random.Generator,
+    split: str = "train",
+    orientation: bool = True,
+    prefix: str = "d",
+    lengths: dict[str, int] | None = None,
+) -> DemoSet:
     """World-mm demos: the gripper goes from the cup's handle to a point beside the last
     object, turning from the cup's yaw to that object's yaw (scalar-last quaternions).
     `lengths` overrides the tasks' step counts."""
@@ -47,29 +59,56 @@ def synthetic_demos(n_per_task: int, rng: np.random.Generator, split: str = "tra
             xyz[:, 1] = -400.0
             q = quat_about_axis(UP, rng.uniform(-np.pi, np.pi, len(objects)))
             for name, p, qi in zip(objects, xyz, q, strict=True):
-                scenes.append({"demo_id": demo, "individual": f"{name}1", "object_type": name,
-                               "x": p[0], "y": p[1], "z": p[2], "qx": qi[0], "qy": qi[1],
-                               "qz": qi[2], "qw": qi[3], "has_orientation": orientation,
-                               "fit_rms_mm": 0.5, "n_markers": 4, "n_frames": 10})
+                scenes.append(
+                    {
+                        "demo_id": demo,
+                        "individual": f"{name}1",
+                        "object_type": name,
+                        "x": p[0],
+                        "y": p[1],
+                        "z": p[2],
+                        "qx": qi[0],
+                        "qy": qi[1],
+                        "qz": qi[2],
+                        "qw": qi[3],
+                        "has_orientation": orientation,
+                        "fit_rms_mm": 0.5,
+                        "n_markers": 4,
+                        "n_frames": 10,
+                    }
+                )
             s = np.linspace(0.0, 1.0, steps)
             start = xyz[0] + quat_rotate(q[0], np.array([60.0, 0.0, 0.0]))
             goal = xyz[-1] + quat_rotate(q[-1], np.array([0.0, 0.0, 40.0]))
             blend = (0.5 - 0.5 * np.cos(np.pi * s))[:, None]
             p = start + blend * (goal - start) + np.sin(np.pi * s)[:, None] * 120.0 * UP
-            qq = quat_slerp(np.broadcast_to(q[0], (steps, 4)), np.broadcast_to(q[-1], (steps, 4)),
-                            s) if orientation else np.tile([0.0, 0.0, 0.0, 1.0], (steps, 1))
+            qq = (
+                quat_slerp(np.broadcast_to(q[0], (steps, 4)), np.broadcast_to(q[-1], (steps, 4)), s)
+                if orientation
+                else np.tile([0.0, 0.0, 0.0, 1.0], (steps, 1))
+            )
             poses[demo] = np.hstack([p, qq])
             ids.append(demo)
-            index.append({"demo_id": demo, "task": task, "n_steps": steps, "split": split,
-                          "source": "simulate", "source_demo": demo,
-                          "has_orientation": orientation})
-    traj = pd.concat([trajectories_frame([d], poses[d][None], 12.5) for d in ids],
-                     ignore_index=True)
+            index.append(
+                {
+                    "demo_id": demo,
+                    "task": task,
+                    "n_steps": steps,
+                    "split": split,
+                    "source": "simulate",
+                    "source_demo": demo,
+                    "has_orientation": orientation,
+                }
+            )
+    traj = pd.concat(
+        [trajectories_frame([d], poses[d][None], 12.5) for d in ids], ignore_index=True
+    )
     return DemoSet(index=pd.DataFrame(index), scenes=pd.DataFrame(scenes), trajectories=traj)
 
 
-def normalised_sets(n_train: int, n_val: int, seed: int = 0,
-                    orientation: bool = True) -> tuple[DemoSet, DemoSet]:
+def normalised_sets(
+    n_train: int, n_val: int, seed: int = 0, orientation: bool = True
+) -> tuple[DemoSet, DemoSet]:
     rng = np.random.default_rng(seed)
     train = synthetic_demos(n_train, rng, "train", orientation, "t")
     val = synthetic_demos(n_val, rng, "val", orientation, "v")
@@ -88,11 +127,19 @@ def weights(model: TPTransformer) -> dict[str, torch.Tensor]:
 
 # --- architecture --------------------------------------------------------------------------
 
+
 def test_thesis_preset_has_the_thesis_size_and_structure() -> None:
     params = TransformerParams(preset="thesis")
-    assert (params.d_model, params.n_heads, params.n_encoder_layers, params.n_decoder_layers,
-            params.d_ff, params.dropout, params.lr, params.lr_schedule) == \
-        (32, 8, 3, 3, 2048, 0.2, 1e-3, "constant")
+    assert (
+        params.d_model,
+        params.n_heads,
+        params.n_encoder_layers,
+        params.n_decoder_layers,
+        params.d_ff,
+        params.dropout,
+        params.lr,
+        params.lr_schedule,
+    ) == (32, 8, 3, 3, 2048, 0.2, 1e-3, "constant")
     # the thesis's data: cup, pitcher, teabag... — its 838,663 implies a 12-wide token
     vocab = Vocabulary.from_data(["a", "b", "c"], ["t1", "t2"], 150, 12.5)
     net = TPTransformerNet(NetworkConfig.from_params(params, vocab))
@@ -103,8 +150,11 @@ def test_thesis_preset_has_the_thesis_size_and_structure() -> None:
     assert sum(isinstance(m, EncoderLayer) for m in net.modules()) == 3
     assert sum(isinstance(m, DecoderLayer) for m in net.modules()) == 3
     # one shared input layer for objects and gripper steps; head to a 7-d pose
-    assert [n for n, m in net.named_modules() if isinstance(m, torch.nn.Linear)
-            and m.in_features == vocab.token_width] == ["embed"]
+    assert [
+        n
+        for n, m in net.named_modules()
+        if isinstance(m, torch.nn.Linear) and m.in_features == vocab.token_width
+    ] == ["embed"]
     assert net.head.out_features == 7
 
 
@@ -126,15 +176,22 @@ def test_registered_and_presets_override() -> None:
 
 # --- invariance and masking ----------------------------------------------------------------
 
+
 def test_object_order_does_not_change_the_prediction() -> None:
     train, val = normalised_sets(3, 2)
     model = tiny_model(max_epochs=2).fit(train, val, np.random.default_rng(0))
-    shuffled = DemoSet(val.index, val.scenes.sample(frac=1.0, random_state=3)
-                       .reset_index(drop=True), None, val.stats)
+    shuffled = DemoSet(
+        val.index,
+        val.scenes.sample(frac=1.0, random_state=3).reset_index(drop=True),
+        None,
+        val.stats,
+    )
     a = model.predict(val.without_trajectories())
     b = model.predict(shuffled)
-    diff = np.abs(a[["x", "y", "z", "qx", "qy", "qz", "qw"]].to_numpy()
-                  - b[["x", "y", "z", "qx", "qy", "qz", "qw"]].to_numpy()).max()
+    diff = np.abs(
+        a[["x", "y", "z", "qx", "qy", "qz", "qw"]].to_numpy()
+        - b[["x", "y", "z", "qx", "qy", "qz", "qw"]].to_numpy()
+    ).max()
     assert diff < 1e-5
 
 
@@ -149,8 +206,9 @@ def test_padded_positions_change_neither_loss_nor_valid_outputs() -> None:
     params = TransformerParams.model_validate(TINY)
     net = TPTransformerNet(NetworkConfig.from_params(params, vocab)).eval()
 
-    def run(objects: torch.Tensor, queries: torch.Tensor,
-            targets: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def run(
+        objects: torch.Tensor, queries: torch.Tensor, targets: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         pred = net(objects, batch.object_mask, queries, batch.step_mask)
         return pred, ade_per_demo(pred, targets, batch.step_mask, batch.orientation)
 
@@ -177,8 +235,7 @@ def test_position_only_data_ignores_quaternions() -> None:
     assert pred is not None and batch.targets is not None
     pred[..., :3] = batch.targets[..., :3]
     pred[..., 3:] = torch.tensor([1.0, 0.0, 0.0, 0.0])  # wrong, but it must not count
-    assert float(ade_per_demo(pred, batch.targets, batch.step_mask, batch.orientation).max()) \
-        < 1e-5
+    assert float(ade_per_demo(pred, batch.targets, batch.step_mask, batch.orientation).max()) < 1e-5
     model = tiny_model(max_epochs=1).fit(train, val, np.random.default_rng(0))
     out = model.predict(val.without_trajectories())
     assert np.allclose(out[["qx", "qy", "qz", "qw"]].to_numpy(), [0, 0, 0, 1])
@@ -186,23 +243,38 @@ def test_position_only_data_ignores_quaternions() -> None:
 
 # --- learning, resume, persistence ---------------------------------------------------------
 
+
 def test_two_demos_are_overfit() -> None:
     rng = np.random.default_rng(5)
     world = synthetic_demos(1, rng)
     assert world.trajectories is not None
     stats = fit_stats(world.trajectories)
     train = world.to_normalised(stats)
-    model = TPTransformer(TransformerParams.model_validate(
-        {**TINY, "d_model": 32, "d_ff": 64, "lr": 1e-2, "warmup_epochs": 5,
-         "max_epochs": 300, "patience": 300}))
+    model = TPTransformer(
+        TransformerParams.model_validate(
+            {
+                **TINY,
+                "d_model": 32,
+                "d_ff": 64,
+                "lr": 1e-2,
+                "warmup_epochs": 5,
+                "max_epochs": 300,
+                "patience": 300,
+            }
+        )
+    )
     model.fit(train, train, np.random.default_rng(0))
     curve = [float(h["val_ade_mm"] or np.nan) for h in model.history_]
     best, first = min(curve), curve[0]
     # ~9 mm demo-to-demo spread of the scale; overfitting two demos gets far below it
     assert best < 0.03 * first and best < 3.0, (first, best)
     pred = model.predict(world.without_trajectories())
-    err = pd.Series(np.linalg.norm(pred[["x", "y", "z"]].to_numpy()
-                                   - world.trajectories[["x", "y", "z"]].to_numpy(), axis=1))
+    err = pd.Series(
+        np.linalg.norm(
+            pred[["x", "y", "z"]].to_numpy() - world.trajectories[["x", "y", "z"]].to_numpy(),
+            axis=1,
+        )
+    )
     per_demo = err.groupby(pred["demo_id"].to_numpy()).mean()
     assert per_demo.mean() == pytest.approx(best, rel=1e-3)  # world mm, like the metric
 
@@ -223,11 +295,13 @@ def test_resume_after_interruption_gives_the_uninterrupted_weights(tmp_path) -> 
     run = tmp_path / "b"
     with pytest.raises(Interrupt):
         tiny_model(max_epochs=2 * n, dropout=0.1, patience=100).fit(
-            train, val, np.random.default_rng(7), FitContext(run_dir=run, on_epoch_end=interrupt))
+            train, val, np.random.default_rng(7), FitContext(run_dir=run, on_epoch_end=interrupt)
+        )
     resumed = tiny_model(max_epochs=2 * n, dropout=0.1, patience=100)
     epochs: list[int] = []
-    resumed.fit(train, val, np.random.default_rng(7),
-                FitContext(run_dir=run, on_epoch_end=epochs.append))
+    resumed.fit(
+        train, val, np.random.default_rng(7), FitContext(run_dir=run, on_epoch_end=epochs.append)
+    )
     assert epochs == list(range(n + 1, 2 * n + 1))  # it continued, it did not restart
     w_full, w_res = weights(full), weights(resumed)
     assert all(torch.equal(w_full[k], w_res[k]) for k in w_full)
@@ -235,8 +309,9 @@ def test_resume_after_interruption_gives_the_uninterrupted_weights(tmp_path) -> 
         assert [h[key] for h in full.history_] == [h[key] for h in resumed.history_], key
     # a changed config does not resume someone else's run
     other: list[int] = []
-    tiny_model(max_epochs=2, lr=5e-3).fit(train, val, np.random.default_rng(7),
-                                          FitContext(run_dir=run, on_epoch_end=other.append))
+    tiny_model(max_epochs=2, lr=5e-3).fit(
+        train, val, np.random.default_rng(7), FitContext(run_dir=run, on_epoch_end=other.append)
+    )
     assert other == [1, 2]
 
 

@@ -40,8 +40,10 @@ def seed_params(bench: dict[str, Any], seed: int) -> dict[str, Any]:
     listed = list(bench["benchmark"].get("models") or [])
     entries = list(bench.get("models") or {})
     if sorted(listed) != sorted(entries):
-        raise ValueError(f"benchmark params: benchmark.models {listed} must list exactly the "
-                         f"entries of section 'models' {entries} (evaluate scores every entry)")
+        raise ValueError(
+            f"benchmark params: benchmark.models {listed} must list exactly the "
+            f"entries of section 'models' {entries} (evaluate scores every entry)"
+        )
     out = copy.deepcopy(bench)
     imp = out.setdefault("import_poses", {})
     assembly = dict(imp.get("assembly") or {})
@@ -51,8 +53,9 @@ def seed_params(bench: dict[str, Any], seed: int) -> dict[str, Any]:
     return out
 
 
-def demo_scores(pred: pd.DataFrame, truth: pd.DataFrame,
-                has_orientation: dict[str, bool]) -> pd.DataFrame:
+def demo_scores(
+    pred: pd.DataFrame, truth: pd.DataFrame, has_orientation: dict[str, bool]
+) -> pd.DataFrame:
     """ADE (mm) and NDQ per demo.
 
     pred, truth: TrajectoryRow tables in world mm, the same demos and the same steps per demo;
@@ -67,15 +70,18 @@ def demo_scores(pred: pd.DataFrame, truth: pd.DataFrame,
         gt = gt.sort_values("step")
         pr = p_groups[demo].sort_values("step")
         if len(pr) != len(gt) or not np.array_equal(pr["step"].to_numpy(), gt["step"].to_numpy()):
-            raise ValueError(f"demo_scores: demo {demo!r}: prediction has {len(pr)} steps, "
-                             f"ground truth {len(gt)} (expected the same steps)")
+            raise ValueError(
+                f"demo_scores: demo {demo!r}: prediction has {len(pr)} steps, "
+                f"ground truth {len(gt)} (expected the same steps)"
+            )
         err = np.linalg.norm(pr[XYZ].to_numpy(np.float64) - gt[XYZ].to_numpy(np.float64), axis=1)
         score = math.nan
         if has_orientation[str(demo)]:
             q_pred = quat_continuous(quat_normalise(pr[QUAT].to_numpy(np.float64)))
             score = float(np.mean(ndq(q_pred, quat_normalise(gt[QUAT].to_numpy(np.float64)))))
-        rows.append({"demo_id": str(demo), "n_steps": len(gt), "ade_mm": float(np.mean(err)),
-                     "ndq": score})
+        rows.append(
+            {"demo_id": str(demo), "n_steps": len(gt), "ade_mm": float(np.mean(err)), "ndq": score}
+        )
     return pd.DataFrame(rows, columns=["demo_id", "n_steps", "ade_mm", "ndq"])
 
 
@@ -99,31 +105,37 @@ def aggregate(per_demo: pd.DataFrame) -> dict[str, Any]:
     missing = [c for c in need if c not in per_demo.columns]
     if missing:
         raise ValueError(f"aggregate: missing column {missing[0]!r} (expected {need})")
-    per_seed = (per_demo.groupby(["model", "task", "seed"])[["ade_mm", "ndq"]]
-                .mean().reset_index())
+    per_seed = per_demo.groupby(["model", "task", "seed"])[["ade_mm", "ndq"]].mean().reset_index()
     out: dict[str, Any] = {}
     for model, m in per_seed.groupby("model", sort=True):
         seeds = sorted(m["seed"].unique())
         tasks: dict[str, Any] = {}
         for task, g in m.groupby("task", sort=True):
             if sorted(g["seed"]) != seeds:
-                raise ValueError(f"aggregate: model {model!r} task {task!r} has seeds "
-                                 f"{sorted(g['seed'])}, other tasks have {seeds}")
+                raise ValueError(
+                    f"aggregate: model {model!r} task {task!r} has seeds "
+                    f"{sorted(g['seed'])}, other tasks have {seeds}"
+                )
             g = g.sort_values("seed")
             n_demos = per_demo[(per_demo["model"] == model) & (per_demo["task"] == task)]
             tasks[str(task)] = {
                 "ade_mm": _mean_std(g["ade_mm"].to_numpy()),
                 "ndq": _mean_std(g["ndq"].to_numpy()),
-                "per_seed": {str(int(s)): {"ade_mm": float(a), "ndq": None if np.isnan(q)
-                                           else float(q)}
-                             for s, a, q in zip(g["seed"], g["ade_mm"], g["ndq"], strict=True)},
+                "per_seed": {
+                    str(int(s)): {"ade_mm": float(a), "ndq": None if np.isnan(q) else float(q)}
+                    for s, a, q in zip(g["seed"], g["ade_mm"], g["ndq"], strict=True)
+                },
                 "n_test_demos_per_seed": int(n_demos.groupby("seed").size().max()),
             }
         overall_seed = m.groupby("seed")[["ade_mm", "ndq"]].mean()
-        out[str(model)] = {"tasks": tasks, "overall": {
-            "ade_mm": _mean_std(overall_seed["ade_mm"].to_numpy()),
-            "ndq": _mean_std(overall_seed["ndq"].to_numpy()),
-            "rule": "mean of the per-task means; std over seeds of the per-seed task mean"}}
+        out[str(model)] = {
+            "tasks": tasks,
+            "overall": {
+                "ade_mm": _mean_std(overall_seed["ade_mm"].to_numpy()),
+                "ndq": _mean_std(overall_seed["ndq"].to_numpy()),
+                "rule": "mean of the per-task means; std over seeds of the per-seed task mean",
+            },
+        }
     return out
 
 
@@ -160,8 +172,9 @@ def published_row(published: dict[str, Any], method: str, k: int) -> dict[str, s
     return row
 
 
-def render_results(results: dict[str, Any], published: dict[str, Any], manifest: str,
-                   k: int) -> str:
+def render_results(
+    results: dict[str, Any], published: dict[str, Any], manifest: str, k: int
+) -> str:
     """RESULTS.md text from `aggregate` output (+ its 'meta') and published_results.json."""
     models = results["models"]
     tasks = sorted({t for m in models.values() for t in m["tasks"]})
@@ -189,24 +202,37 @@ def render_results(results: dict[str, Any], published: dict[str, Any], manifest:
     for name in sorted(models):
         m = models[name]
         cells = [_fmt(m["tasks"].get(t, {}).get("ade_mm"), 1) for t in tasks]
-        lines.append(f"| ours: {name} | " + " | ".join(cells) +
-                     f" | {_fmt(m['overall']['ade_mm'], 1)} | {_fmt(m['overall']['ndq'], 3)} |")
+        lines.append(
+            f"| ours: {name} | "
+            + " | ".join(cells)
+            + f" | {_fmt(m['overall']['ade_mm'], 1)} | {_fmt(m['overall']['ndq'], 3)} |"
+        )
     for method in ("TP-Transformer", "TP-ProMP", "TP-GMM", "CNEP", "CNMP"):
         row = published_row(published, method, k)
-        lines.append(f"| published: {method} | " + " | ".join(row.get(t, "—") for t in tasks) +
-                     f" | {row['mean']} | {row['ndq']} |")
+        lines.append(
+            f"| published: {method} | "
+            + " | ".join(row.get(t, "—") for t in tasks)
+            + f" | {row['mean']} | {row['ndq']} |"
+        )
     ref = published.get("reference_no_task_parameter_baseline_computed_here")
     if ref and k in ref["K"]:
         i = ref["K"].index(k)
         per = ref.get("ade_mm_per_action_K15", {}) if k == 15 else {}
-        lines.append("| reference (dataset README): per-step mean | " +
-                     " | ".join(f"{per[t]:.1f}" if t in per else "—" for t in tasks) +
-                     f" | {ref['ade_mm_mean_over_actions'][i]:.1f} | "
-                     f"{ref['ndq_mean_over_actions'][i]:.3f} |")
-    lines += ["", "Our counterparts of the published methods: " + ", ".join(
-        f"`{ours}` ↔ {theirs}" for ours, theirs in PUBLISHED_NAME.items()) + ".",
+        lines.append(
+            "| reference (dataset README): per-step mean | "
+            + " | ".join(f"{per[t]:.1f}" if t in per else "—" for t in tasks)
+            + f" | {ref['ade_mm_mean_over_actions'][i]:.1f} | "
+            f"{ref['ndq_mean_over_actions'][i]:.3f} |"
+        )
+    lines += [
+        "",
+        "Our counterparts of the published methods: "
+        + ", ".join(f"`{ours}` ↔ {theirs}" for ours, theirs in PUBLISHED_NAME.items())
+        + ".",
         "Published values are mean ± std over 5 seeds as transcribed in the dataset's "
-        "`published_results.json` (per-action NDQ is not reported upstream).", ""]
+        "`published_results.json` (per-action NDQ is not reported upstream).",
+        "",
+    ]
     notes = results["meta"].get("notes", [])
     if notes:
         lines += ["## Notes", ""] + [f"- {n}" for n in notes] + [""]

@@ -341,9 +341,9 @@ def quat_align_sequences(q: ArrayLike, reference: ArrayLike) -> FloatArray:
     return q * np.where(dots < 0, -1.0, 1.0)[..., None, None]
 
 
-def rigid_fit_batch(template: ArrayLike, observed: ArrayLike, mask: ArrayLike,
-                    min_ratio: float = 0.05) -> tuple[FloatArray, FloatArray, FloatArray,
-                                                      np.ndarray]:
+def rigid_fit_batch(
+    template: ArrayLike, observed: ArrayLike, mask: ArrayLike, min_ratio: float = 0.05
+) -> tuple[FloatArray, FloatArray, FloatArray, np.ndarray]:
     """`rigid_fit` over many marker sets at once (weighted Kabsch by batched SVD).
 
     template: (M, 3) object-frame markers; observed: (N, M, 3); mask: (N, M) bool, the markers

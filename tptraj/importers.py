@@ -49,11 +49,14 @@ class ImportResult:
 
 # --- shared checks --------------------------------------------------------------------------
 
+
 def _require_columns(df: pd.DataFrame, required: list[str], name: str) -> None:
     missing = [c for c in required if c not in df.columns]
     if missing:
-        raise DatasetFormatError(f"{name}: missing column '{missing[0]}' "
-                                 f"(required columns {required}, found {list(df.columns)})")
+        raise DatasetFormatError(
+            f"{name}: missing column '{missing[0]}' "
+            f"(required columns {required}, found {list(df.columns)})"
+        )
 
 
 def _strings(df: pd.DataFrame, column: str, name: str) -> np.ndarray:
@@ -61,8 +64,10 @@ def _strings(df: pd.DataFrame, column: str, name: str) -> np.ndarray:
     bad = np.array([not (isinstance(v, str) and v.strip() != "") for v in values], bool)
     if bad.any():
         row = int(np.flatnonzero(bad)[0])
-        raise DatasetFormatError(f"{name}: row {row}, column '{column}': expected a non-empty "
-                                 f"string, got {values[row]!r}")
+        raise DatasetFormatError(
+            f"{name}: row {row}, column '{column}': expected a non-empty "
+            f"string, got {values[row]!r}"
+        )
     return np.asarray([v.strip() for v in values], dtype=object)
 
 
@@ -75,8 +80,10 @@ def _numbers(df: pd.DataFrame, columns: list[str], name: str) -> np.ndarray:
         bad = ~np.isfinite(values)
         if bad.any():
             row = int(np.flatnonzero(bad)[0])
-            raise DatasetFormatError(f"{name}: row {row}, column '{column}': expected a finite "
-                                     f"number, got {raw.iloc[row]!r}")
+            raise DatasetFormatError(
+                f"{name}: row {row}, column '{column}': expected a finite "
+                f"number, got {raw.iloc[row]!r}"
+            )
         out[:, j] = values
     return out
 
@@ -89,12 +96,12 @@ def _unit_quaternions(q: np.ndarray, name: str) -> np.ndarray:
         row = int(np.flatnonzero(bad)[0])
         raise DatasetFormatError(
             f"{name}: row {row}, columns {QUAT}: expected a unit quaternion (scalar-last, "
-            f"|norm - 1| <= {QUAT_NORM_TOL}), got {q[row].tolist()} with norm {norm[row]:.6f}")
+            f"|norm - 1| <= {QUAT_NORM_TOL}), got {q[row].tolist()} with norm {norm[row]:.6f}"
+        )
     return q / norm[:, None]
 
 
-def _orientation(df: pd.DataFrame, declared: bool, name: str, flag: str
-                 ) -> tuple[np.ndarray, bool]:
+def _orientation(df: pd.DataFrame, declared: bool, name: str, flag: str) -> tuple[np.ndarray, bool]:
     """Quaternions (N, 4) and whether quaternion columns present in the file were ignored."""
     present = [c for c in QUAT if c in df.columns]
     if declared:
@@ -102,7 +109,8 @@ def _orientation(df: pd.DataFrame, declared: bool, name: str, flag: str
         if missing:
             raise DatasetFormatError(
                 f"{name}: missing column '{missing[0]}' (orientation is declared by params "
-                f"import_poses.{flag} = true; set it to false for position-only data)")
+                f"import_poses.{flag} = true; set it to false for position-only data)"
+            )
         return _unit_quaternions(_numbers(df, QUAT, name), name), False
     return np.tile(np.asarray(IDENTITY), (len(df), 1)), bool(present)
 
@@ -123,7 +131,8 @@ def _check_same_objects(scenes: pd.DataFrame, index: pd.DataFrame, name: str) ->
     """Every demo of a task must carry the same object instances (models rely on it)."""
     tasks = index.set_index("demo_id")["task"]
     sets: dict[str, tuple[str, ...]] = {
-        str(d): tuple(sorted(g)) for d, g in scenes.groupby("demo_id", sort=False)["individual"]}
+        str(d): tuple(sorted(g)) for d, g in scenes.groupby("demo_id", sort=False)["individual"]
+    }
     for task in sorted(index["task"].unique()):
         demos = [d for d in index["demo_id"] if tasks[d] == task]
         first = sets[demos[0]]
@@ -131,28 +140,47 @@ def _check_same_objects(scenes: pd.DataFrame, index: pd.DataFrame, name: str) ->
             if sets[demo] != first:
                 raise DatasetFormatError(
                     f"{name}: demo {demo!r} (task {task!r}) has objects {list(sets[demo])}, "
-                    f"expected the task's objects {list(first)} (as in demo {demos[0]!r})")
+                    f"expected the task's objects {list(first)} (as in demo {demos[0]!r})"
+                )
 
 
-def _index_frame(demo_ids: list[str], tasks: list[str], n_steps: list[int], splits: list[str],
-                 source: str, has_orientation: bool) -> pd.DataFrame:
-    return pd.DataFrame({
-        "demo_id": pd.Series(demo_ids, dtype=object),
-        "task": pd.Series(tasks, dtype=object),
-        "n_steps": np.asarray(n_steps, dtype=np.int64),
-        "split": pd.Series(splits, dtype=object),
-        "source": pd.Series([source] * len(demo_ids), dtype=object),
-        "source_demo": pd.Series(demo_ids, dtype=object),
-        "has_orientation": np.full(len(demo_ids), has_orientation, dtype=bool),
-    })
+def _index_frame(
+    demo_ids: list[str],
+    tasks: list[str],
+    n_steps: list[int],
+    splits: list[str],
+    source: str,
+    has_orientation: bool,
+) -> pd.DataFrame:
+    return pd.DataFrame(
+        {
+            "demo_id": pd.Series(demo_ids, dtype=object),
+            "task": pd.Series(tasks, dtype=object),
+            "n_steps": np.asarray(n_steps, dtype=np.int64),
+            "split": pd.Series(splits, dtype=object),
+            "source": pd.Series([source] * len(demo_ids), dtype=object),
+            "source_demo": pd.Series(demo_ids, dtype=object),
+            "has_orientation": np.full(len(demo_ids), has_orientation, dtype=bool),
+        }
+    )
 
 
-def _scenes_frame(demo: np.ndarray, individual: np.ndarray, object_type: np.ndarray,
-                  xyz: np.ndarray, q: np.ndarray, has_orientation: np.ndarray) -> pd.DataFrame:
+def _scenes_frame(
+    demo: np.ndarray,
+    individual: np.ndarray,
+    object_type: np.ndarray,
+    xyz: np.ndarray,
+    q: np.ndarray,
+    has_orientation: np.ndarray,
+) -> pd.DataFrame:
     n = len(demo)
-    df = pd.DataFrame({"demo_id": pd.Series(demo, dtype=object),
-                       "individual": pd.Series(individual, dtype=object),
-                       "object_type": pd.Series(object_type, dtype=object)})
+    df = pd.DataFrame(
+        {
+            "demo_id": pd.Series(demo, dtype=object),
+            "individual": pd.Series(individual, dtype=object),
+            "object_type": pd.Series(object_type, dtype=object),
+        }
+    )
     df[XYZ] = xyz
     df[QUAT] = q
     df["has_orientation"] = has_orientation.astype(bool)
@@ -165,22 +193,27 @@ def _scenes_frame(demo: np.ndarray, individual: np.ndarray, object_type: np.ndar
 
 # --- the pose-level format ------------------------------------------------------------------
 
-def _pose_level_steps(traj: pd.DataFrame, demo: np.ndarray, name: str,
-                      rate_hz: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+
+def _pose_level_steps(
+    traj: pd.DataFrame, demo: np.ndarray, name: str, rate_hz: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Row order (by demo, then `step` or else `t`), steps 0..n-1 and t (s since the demo's
     first row; step / rate_hz without a `t` column)."""
     if "step" in traj.columns:
         step_f = _numbers(traj, ["step"], name)[:, 0]
         if np.any(step_f != np.round(step_f)) or np.any(step_f < 0):
             row = int(np.flatnonzero((step_f != np.round(step_f)) | (step_f < 0))[0])
-            raise DatasetFormatError(f"{name}: row {row}, column 'step': expected an integer "
-                                     f">= 0, got {traj['step'].iloc[row]!r}")
+            raise DatasetFormatError(
+                f"{name}: row {row}, column 'step': expected an integer "
+                f">= 0, got {traj['step'].iloc[row]!r}"
+            )
         key = step_f
     elif "t" in traj.columns:
         key = _numbers(traj, ["t"], name)[:, 0]
     else:
-        raise DatasetFormatError(f"{name}: expected a 'step' or a 't' column, found "
-                                 f"{list(traj.columns)}")
+        raise DatasetFormatError(
+            f"{name}: expected a 'step' or a 't' column, found {list(traj.columns)}"
+        )
     order = np.lexsort((key, demo))
     demo_s, key_s = demo[order], key[order]
     same = demo_s[1:] == demo_s[:-1]
@@ -188,9 +221,11 @@ def _pose_level_steps(traj: pd.DataFrame, demo: np.ndarray, name: str,
     if dup.any():
         row = int(order[np.flatnonzero(dup)[0] + 1])
         col = "step" if "step" in traj.columns else "t"
-        raise DatasetFormatError(f"{name}: row {row}, column '{col}': value "
-                                 f"{traj[col].iloc[row]} repeats within demo {demo[row]!r} "
-                                 "(expected unique values)")
+        raise DatasetFormatError(
+            f"{name}: row {row}, column '{col}': value "
+            f"{traj[col].iloc[row]} repeats within demo {demo[row]!r} "
+            "(expected unique values)"
+        )
     starts = np.flatnonzero(np.r_[True, ~same])
     run = np.cumsum(np.r_[True, ~same]) - 1
     position = np.arange(len(order)) - starts[run]
@@ -200,22 +235,29 @@ def _pose_level_steps(traj: pd.DataFrame, demo: np.ndarray, name: str,
             i = int(np.flatnonzero(gap)[0])
             raise DatasetFormatError(
                 f"{name}: row {int(order[i])}, column 'step': expected step {int(position[i])} "
-                f"(steps 0..n-1 without gaps per demo {demo_s[i]!r}), got {int(key_s[i])}")
+                f"(steps 0..n-1 without gaps per demo {demo_s[i]!r}), got {int(key_s[i])}"
+            )
     if "t" in traj.columns:
         t = _numbers(traj, ["t"], name)[order, 0]
         t = t - t[starts[run]]  # time since the demo's first step
         back = np.flatnonzero((np.diff(t) < 0) & same)
         if back.size:
-            raise DatasetFormatError(f"{name}: row {int(order[back[0] + 1])}, column 't': time "
-                                     f"goes backwards within demo {demo_s[back[0]]!r}")
+            raise DatasetFormatError(
+                f"{name}: row {int(order[back[0] + 1])}, column 't': time "
+                f"goes backwards within demo {demo_s[back[0]]!r}"
+            )
     else:
         t = position / rate_hz
     return order, position.astype(np.int64), t
 
 
-def import_pose_level(scenes: pd.DataFrame, trajectories: pd.DataFrame,
-                      demos: pd.DataFrame | None, params: ImportPosesParams,
-                      names: dict[str, str] | None = None) -> ImportResult:
+def import_pose_level(
+    scenes: pd.DataFrame,
+    trajectories: pd.DataFrame,
+    demos: pd.DataFrame | None,
+    params: ImportPosesParams,
+    names: dict[str, str] | None = None,
+) -> ImportResult:
     """Validate and convert a pose-level dataset.
 
     scenes: one row per (demo_id, individual): object_type, x, y, z [, qx, qy, qz, qw].
@@ -226,36 +268,43 @@ def import_pose_level(scenes: pd.DataFrame, trajectories: pd.DataFrame,
     """
     nm = {"scenes": "scenes", "trajectories": "trajectories", "demos": "demos", **(names or {})}
     scale = 1000.0 if params.length_unit == "m" else 1.0
-    report: dict[str, Any] = {"format": "pose_level", "length_unit": params.length_unit,
-                              "gripper_orientation": params.gripper_orientation,
-                              "object_orientation": params.object_orientation,
-                              "excluded": []}
+    report: dict[str, Any] = {
+        "format": "pose_level",
+        "length_unit": params.length_unit,
+        "gripper_orientation": params.gripper_orientation,
+        "object_orientation": params.object_orientation,
+        "excluded": [],
+    }
 
     _require_columns(scenes, ["demo_id", "individual", "object_type", *XYZ], nm["scenes"])
     s_demo = _strings(scenes, "demo_id", nm["scenes"])
     s_ind = _strings(scenes, "individual", nm["scenes"])
     s_type = _strings(scenes, "object_type", nm["scenes"])
     s_xyz = _numbers(scenes, XYZ, nm["scenes"]) * scale
-    s_q, s_ignored = _orientation(scenes, params.object_orientation, nm["scenes"],
-                                 "object_orientation")
+    s_q, s_ignored = _orientation(
+        scenes, params.object_orientation, nm["scenes"], "object_orientation"
+    )
     dup = pd.DataFrame({"d": s_demo, "i": s_ind}).duplicated().to_numpy()
     if dup.any():
         row = int(np.flatnonzero(dup)[0])
-        raise DatasetFormatError(f"{nm['scenes']}: row {row}: (demo_id, individual) = "
-                                 f"({s_demo[row]!r}, {s_ind[row]!r}) appears twice")
+        raise DatasetFormatError(
+            f"{nm['scenes']}: row {row}: (demo_id, individual) = "
+            f"({s_demo[row]!r}, {s_ind[row]!r}) appears twice"
+        )
 
     _require_columns(trajectories, ["demo_id", *XYZ], nm["trajectories"])
     t_demo = _strings(trajectories, "demo_id", nm["trajectories"])
     order, steps, t = _pose_level_steps(trajectories, t_demo, nm["trajectories"], params.rate_hz)
     t_xyz = _numbers(trajectories, XYZ, nm["trajectories"])[order] * scale
-    t_q, t_ignored = _orientation(trajectories, params.gripper_orientation,
-                                   nm["trajectories"], "gripper_orientation")
+    t_q, t_ignored = _orientation(
+        trajectories, params.gripper_orientation, nm["trajectories"], "gripper_orientation"
+    )
     t_demo = t_demo[order]
     t_q, flips = _continuous_per_demo(t_demo, t_q[order])
     report["quaternion_sign_flips_fixed"] = flips
-    report["ignored_quaternion_columns"] = [n for n, ign in
-                                            ((nm["scenes"], s_ignored),
-                                             (nm["trajectories"], t_ignored)) if ign]
+    report["ignored_quaternion_columns"] = [
+        n for n, ign in ((nm["scenes"], s_ignored), (nm["trajectories"], t_ignored)) if ign
+    ]
 
     traj_ids = list(dict.fromkeys(t_demo))
     if demos is not None:
@@ -267,20 +316,25 @@ def import_pose_level(scenes: pd.DataFrame, trajectories: pd.DataFrame,
             bad = ~np.isin(d_split, SPLITS)
             if bad.any():
                 row = int(np.flatnonzero(bad)[0])
-                raise DatasetFormatError(f"{nm['demos']}: row {row}, column 'split': expected "
-                                         f"one of {list(SPLITS)}, got {d_split[row]!r}")
+                raise DatasetFormatError(
+                    f"{nm['demos']}: row {row}, column 'split': expected "
+                    f"one of {list(SPLITS)}, got {d_split[row]!r}"
+                )
         else:
             d_split = np.full(len(demos), "unassigned", dtype=object)
         dup = pd.Series(d_id).duplicated().to_numpy()
         if dup.any():
             row = int(np.flatnonzero(dup)[0])
-            raise DatasetFormatError(f"{nm['demos']}: row {row}, column 'demo_id': "
-                                     f"{d_id[row]!r} appears twice")
+            raise DatasetFormatError(
+                f"{nm['demos']}: row {row}, column 'demo_id': {d_id[row]!r} appears twice"
+            )
         listed = list(d_id)
     else:
         if params.task is None:
-            raise DatasetFormatError(f"no {nm['demos']} file and params 'import_poses.task' is "
-                                     "not set: every demo needs a task")
+            raise DatasetFormatError(
+                f"no {nm['demos']} file and params 'import_poses.task' is "
+                "not set: every demo needs a task"
+            )
         listed = traj_ids
         d_task = np.full(len(listed), params.task, dtype=object)
         d_split = np.full(len(listed), "unassigned", dtype=object)
@@ -294,8 +348,10 @@ def import_pose_level(scenes: pd.DataFrame, trajectories: pd.DataFrame,
     for table, ids in ((nm["trajectories"], traj_ids), (nm["scenes"], list(dict.fromkeys(s_demo)))):
         extra = [d for d in ids if d not in declared]
         if extra:
-            raise DatasetFormatError(f"{table}: demo {extra[0]!r} is not listed in {listed_in} "
-                                     "(every demo must be declared; none is dropped silently)")
+            raise DatasetFormatError(
+                f"{table}: demo {extra[0]!r} is not listed in {listed_in} "
+                "(every demo must be declared; none is dropped silently)"
+            )
 
     traj = pd.DataFrame({"demo_id": pd.Series(t_demo, dtype=object), "step": steps, "t": t})
     traj[XYZ] = t_xyz
@@ -303,12 +359,23 @@ def import_pose_level(scenes: pd.DataFrame, trajectories: pd.DataFrame,
     rank = {d: i for i, d in enumerate(listed)}
     traj = traj.iloc[np.argsort([rank[d] for d in t_demo], kind="stable")].reset_index(drop=True)
     n_steps = traj.groupby("demo_id", sort=False).size()
-    index = _index_frame(listed, list(d_task), [int(n_steps[d]) for d in listed], list(d_split),
-                         params.name, params.gripper_orientation)
+    index = _index_frame(
+        listed,
+        list(d_task),
+        [int(n_steps[d]) for d in listed],
+        list(d_split),
+        params.name,
+        params.gripper_orientation,
+    )
     s_order = np.lexsort((s_ind, np.asarray([rank[d] for d in s_demo])))
-    scenes_out = _scenes_frame(s_demo[s_order], s_ind[s_order], s_type[s_order],
-                               s_xyz[s_order], s_q[s_order],
-                               np.full(len(s_demo), params.object_orientation))
+    scenes_out = _scenes_frame(
+        s_demo[s_order],
+        s_ind[s_order],
+        s_type[s_order],
+        s_xyz[s_order],
+        s_q[s_order],
+        np.full(len(s_demo), params.object_orientation),
+    )
     _check_same_objects(scenes_out, index, nm["scenes"])
     report.update(_summary(index))
     return ImportResult(scenes=scenes_out, trajectories=traj, index=index, report=report)
@@ -325,6 +392,7 @@ def _summary(index: pd.DataFrame) -> dict[str, Any]:
 
 # --- the assembly dataset -------------------------------------------------------------------
 
+
 def manifest_roles(splits: dict[str, Any], manifest: str, seed: int) -> dict[str, str]:
     """demo_id ("<task>/<recording_id>") -> "train" | "val" | "test" for one manifest + seed.
 
@@ -333,13 +401,15 @@ def manifest_roles(splits: dict[str, Any], manifest: str, seed: int) -> dict[str
     """
     files = splits.get("files", {})
     if manifest not in files:
-        raise DatasetFormatError(f"splits.json: no manifest {manifest!r} "
-                                 f"(available: {sorted(files)})")
+        raise DatasetFormatError(
+            f"splits.json: no manifest {manifest!r} (available: {sorted(files)})"
+        )
     entry = files[manifest]
     seeds = [int(s) for s in entry.get("meta", {}).get("seeds", [])]
     if seed not in seeds:
-        raise DatasetFormatError(f"splits.json: manifest {manifest!r} has no seed {seed} "
-                                 f"(seeds: {seeds})")
+        raise DatasetFormatError(
+            f"splits.json: manifest {manifest!r} has no seed {seed} (seeds: {seeds})"
+        )
     roles: dict[str, str] = {}
     rename = {"train": "train", "valid": "val", "test": "test"}
     for task, per_seed in entry["splits"].items():
@@ -350,7 +420,8 @@ def manifest_roles(splits: dict[str, Any], manifest: str, seed: int) -> dict[str
                 if demo in roles:
                     raise DatasetFormatError(
                         f"splits.json: {manifest} seed {seed}: {demo!r} is both "
-                        f"{roles[demo]!r} and {role!r}")
+                        f"{roles[demo]!r} and {role!r}"
+                    )
                 roles[demo] = role
     return roles
 
@@ -365,8 +436,13 @@ def _pad_to(traj: pd.DataFrame, length: int) -> pd.DataFrame:
     return pd.concat([traj, tail], ignore_index=True)
 
 
-def import_assembly(demos: pd.DataFrame, objects: pd.DataFrame, trajectories: pd.DataFrame,
-                    splits: dict[str, Any], params: ImportPosesParams) -> ImportResult:
+def import_assembly(
+    demos: pd.DataFrame,
+    objects: pd.DataFrame,
+    trajectories: pd.DataFrame,
+    splits: dict[str, Any],
+    params: ImportPosesParams,
+) -> ImportResult:
     """The assembly dataset under one manifest and seed.
 
     demos/objects/trajectories: the dataset's demos, objects and trajectories tables (see its
@@ -376,28 +452,36 @@ def import_assembly(demos: pd.DataFrame, objects: pd.DataFrame, trajectories: pd
     out (reported). Trajectories keep the recorded time since the first row as `t`.
     """
     cfg: AssemblyImportParams = params.assembly
-    _require_columns(demos, ["demo_id", "task", "eligible", "upstream_padded_len"],
-                     "demos.parquet")
-    _require_columns(objects, ["demo_id", "individual", "object", "is_initial", *XYZ, *QUAT],
-                     "objects.parquet")
-    _require_columns(trajectories, ["demo_id", "step", "t_seconds", *XYZ, *QUAT],
-                     "trajectories.parquet")
+    _require_columns(demos, ["demo_id", "task", "eligible", "upstream_padded_len"], "demos.parquet")
+    _require_columns(
+        objects, ["demo_id", "individual", "object", "is_initial", *XYZ, *QUAT], "objects.parquet"
+    )
+    _require_columns(
+        trajectories, ["demo_id", "step", "t_seconds", *XYZ, *QUAT], "trajectories.parquet"
+    )
     roles = manifest_roles(splits, cfg.manifest, cfg.seed)
     known = set(demos["demo_id"])
     unknown = sorted(set(roles) - known)
     if unknown:
-        raise DatasetFormatError(f"splits.json: {cfg.manifest} seed {cfg.seed} lists "
-                                 f"{unknown[0]!r}, which demos.parquet does not have")
+        raise DatasetFormatError(
+            f"splits.json: {cfg.manifest} seed {cfg.seed} lists "
+            f"{unknown[0]!r}, which demos.parquet does not have"
+        )
     excluded: list[dict[str, str]] = []
     kept: list[str] = []
     for rec in demos.itertuples(index=False):
         demo = str(rec.demo_id)
         if not bool(rec.eligible):
-            excluded.append({"demo_id": demo, "reason": "not eligible upstream: "
-                                                        f"{rec.exclusion_reason!s}"})
+            excluded.append(
+                {"demo_id": demo, "reason": f"not eligible upstream: {rec.exclusion_reason!s}"}
+            )
         elif demo not in roles:
-            excluded.append({"demo_id": demo, "reason": f"not in manifest {cfg.manifest} "
-                                                        f"seed {cfg.seed} (train/valid/test)"})
+            excluded.append(
+                {
+                    "demo_id": demo,
+                    "reason": f"not in manifest {cfg.manifest} seed {cfg.seed} (train/valid/test)",
+                }
+            )
         else:
             kept.append(demo)
 
@@ -409,22 +493,33 @@ def import_assembly(demos: pd.DataFrame, objects: pd.DataFrame, trajectories: pd
     dup = obj.duplicated(["demo_id", "individual"]).to_numpy()
     if dup.any():
         row = int(np.flatnonzero(dup)[0])
-        raise DatasetFormatError(f"objects.parquet: two initial (is_initial) rows for "
-                                 f"{obj['demo_id'].iloc[row]!r} / {obj['individual'].iloc[row]!r}")
+        raise DatasetFormatError(
+            f"objects.parquet: two initial (is_initial) rows for "
+            f"{obj['demo_id'].iloc[row]!r} / {obj['individual'].iloc[row]!r}"
+        )
     position_only = obj["object"].isin(cfg.position_only_types).to_numpy()
     has_q = np.full(len(obj), params.object_orientation) & ~position_only
-    q = np.where(has_q[:, None], _unit_quaternions(_numbers(obj, QUAT, "objects.parquet"),
-                                                   "objects.parquet"), np.asarray(IDENTITY))
+    q = np.where(
+        has_q[:, None],
+        _unit_quaternions(_numbers(obj, QUAT, "objects.parquet"), "objects.parquet"),
+        np.asarray(IDENTITY),
+    )
     rank = {d: i for i, d in enumerate(kept)}
     ind = obj["individual"].to_numpy(dtype=object)
     order = np.lexsort((ind, np.asarray([rank[d] for d in obj["demo_id"]])))
-    scenes = _scenes_frame(obj["demo_id"].to_numpy(dtype=object)[order], ind[order],
-                           obj["object"].to_numpy(dtype=object)[order],
-                           _numbers(obj, XYZ, "objects.parquet")[order], q[order], has_q[order])
+    scenes = _scenes_frame(
+        obj["demo_id"].to_numpy(dtype=object)[order],
+        ind[order],
+        obj["object"].to_numpy(dtype=object)[order],
+        _numbers(obj, XYZ, "objects.parquet")[order],
+        q[order],
+        has_q[order],
+    )
     no_scene = [d for d in kept if d not in set(scenes["demo_id"])]
     if no_scene:
-        raise DatasetFormatError(f"objects.parquet: demo {no_scene[0]!r} has no is_initial "
-                                 "object rows")
+        raise DatasetFormatError(
+            f"objects.parquet: demo {no_scene[0]!r} has no is_initial object rows"
+        )
 
     traj = trajectories[trajectories["demo_id"].isin(kept)]
     pad_len = demos.set_index("demo_id")["upstream_padded_len"]
@@ -432,44 +527,70 @@ def import_assembly(demos: pd.DataFrame, objects: pd.DataFrame, trajectories: pd
     groups = dict(tuple(traj.groupby("demo_id", sort=False)))
     for demo in kept:
         g = groups[demo].sort_values("step")
-        part = pd.DataFrame({"demo_id": pd.Series([demo] * len(g), dtype=object),
-                             "step": g["step"].to_numpy(dtype=np.int64),
-                             "t": g["t_seconds"].to_numpy(dtype=np.float64)})
+        part = pd.DataFrame(
+            {
+                "demo_id": pd.Series([demo] * len(g), dtype=object),
+                "step": g["step"].to_numpy(dtype=np.int64),
+                "t": g["t_seconds"].to_numpy(dtype=np.float64),
+            }
+        )
         part[XYZ] = _numbers(g, XYZ, "trajectories.parquet")
-        part[QUAT] = quat_continuous(_unit_quaternions(
-            _numbers(g, QUAT, "trajectories.parquet"), "trajectories.parquet"))
+        part[QUAT] = quat_continuous(
+            _unit_quaternions(_numbers(g, QUAT, "trajectories.parquet"), "trajectories.parquet")
+        )
         if cfg.pad_to_upstream_length and len(part) < int(pad_len[demo]):
             padded.append({"demo_id": demo, "from": len(part), "to": int(pad_len[demo])})
             part = _pad_to(part, int(pad_len[demo]))
         parts.append(part)
     trajectories_out = pd.concat(parts, ignore_index=True)
     tasks = demos.set_index("demo_id")["task"]
-    index = _index_frame(kept, [str(tasks[d]) for d in kept], [len(p) for p in parts],
-                         [roles[d] for d in kept], params.name, params.gripper_orientation)
+    index = _index_frame(
+        kept,
+        [str(tasks[d]) for d in kept],
+        [len(p) for p in parts],
+        [roles[d] for d in kept],
+        params.name,
+        params.gripper_orientation,
+    )
     _check_same_objects(scenes, index, "objects.parquet")
     first = trajectories_out[trajectories_out["step"] == 0][XYZ].to_numpy()
     report: dict[str, Any] = {
-        "format": "assembly", "manifest": cfg.manifest, "seed": cfg.seed,
+        "format": "assembly",
+        "manifest": cfg.manifest,
+        "seed": cfg.seed,
         "excluded": excluded,
         "n_excluded_by_reason": pd.Series([e["reason"] for e in excluded], dtype=object)
-        .value_counts().sort_index().to_dict() if excluded else {},
+        .value_counts()
+        .sort_index()
+        .to_dict()
+        if excluded
+        else {},
         "padded": padded,
-        "dropped_objects": [{"object": k, "n_demos": int(n), "reason":
-                             "declared unreliable (params import_poses.assembly.drop_objects)"}
-                            for k, n in (dropped["demo_id"].str.split("/").str[0] + "/"
-                                         + dropped["individual"]).value_counts()
-                            .sort_index().items()],
+        "dropped_objects": [
+            {
+                "object": k,
+                "n_demos": int(n),
+                "reason": "declared unreliable (params import_poses.assembly.drop_objects)",
+            }
+            for k, n in (dropped["demo_id"].str.split("/").str[0] + "/" + dropped["individual"])
+            .value_counts()
+            .sort_index()
+            .items()
+        ],
         "position_only_types": list(cfg.position_only_types),
-        "object_rows_not_initial_unused": int((objects["demo_id"].isin(kept)
-                                               & ~objects["is_initial"].astype(bool)).sum()),
+        "object_rows_not_initial_unused": int(
+            (objects["demo_id"].isin(kept) & ~objects["is_initial"].astype(bool)).sum()
+        ),
         "initial_gripper_position_std_mm": [float(v) for v in first.std(axis=0, ddof=1)]
-        if len(first) > 1 else None,
+        if len(first) > 1
+        else None,
     }
     report.update(_summary(index))
     return ImportResult(scenes=scenes, trajectories=trajectories_out, index=index, report=report)
 
 
 # --- readers (the only part of this module that touches files) ------------------------------
+
 
 def project_root(start: str | Path) -> Path:
     """The project root above `start`: the nearest folder holding pyproject.toml or .git.
@@ -490,17 +611,21 @@ def resolve_dataset(source: str, start: str | Path = ".") -> Path:
     if not path.is_absolute():
         path = (project_root(start) / path).resolve()
     if not path.is_dir():
-        raise FileNotFoundError(f"import_poses.source: dataset folder {source!r} not found "
-                                f"(resolved relative to the project root: {path})")
+        raise FileNotFoundError(
+            f"import_poses.source: dataset folder {source!r} not found "
+            f"(resolved relative to the project root: {path})"
+        )
     return path
 
 
 def _read_any(folder: Path, stem: str, required: bool) -> tuple[pd.DataFrame | None, str]:
-    found = [folder / f"{stem}.{ext}" for ext in ("parquet", "csv")
-             if (folder / f"{stem}.{ext}").is_file()]
+    found = [
+        folder / f"{stem}.{ext}"
+        for ext in ("parquet", "csv")
+        if (folder / f"{stem}.{ext}").is_file()
+    ]
     if len(found) > 1:
-        raise DatasetFormatError(f"{folder}: both {stem}.parquet and {stem}.csv exist "
-                                 "(keep one)")
+        raise DatasetFormatError(f"{folder}: both {stem}.parquet and {stem}.csv exist (keep one)")
     if not found:
         if required:
             raise FileNotFoundError(f"{folder}: expected {stem}.csv or {stem}.parquet")
@@ -524,8 +649,9 @@ def read_pose_level(folder: str | Path, params: ImportPosesParams) -> ImportResu
     traj, t_name = _read_any(d, "trajectories", required=True)
     demos, d_name = _read_any(d, "demos", required=False)
     assert scenes is not None and traj is not None
-    result = import_pose_level(scenes, traj, demos, params,
-                               {"scenes": s_name, "trajectories": t_name, "demos": d_name})
+    result = import_pose_level(
+        scenes, traj, demos, params, {"scenes": s_name, "trajectories": t_name, "demos": d_name}
+    )
     result.report["files"] = [s_name, t_name] + ([d_name] if demos is not None else [])
     return result
 
@@ -548,8 +674,10 @@ def read_assembly(folder: str | Path, params: ImportPosesParams) -> ImportResult
                 df[col] = df[col].astype(object)
         tables.append(df)
     result = import_assembly(tables[0], tables[1], tables[2], splits, params)
-    result.report["files"] = [str(d / n) for n in ("demos.parquet", "objects.parquet",
-                                                   "trajectories.parquet", "splits.json")]
+    result.report["files"] = [
+        str(d / n)
+        for n in ("demos.parquet", "objects.parquet", "trajectories.parquet", "splits.json")
+    ]
     return result
 
 

@@ -30,20 +30,28 @@ def ade(pred: FloatArray, truth: FloatArray) -> float:
     return float(np.mean(np.linalg.norm(pred - truth, axis=1)))
 
 
-def trajectory_metrics(pred: FloatArray, truth: FloatArray,
-                       has_orientation: bool) -> dict[str, float | None]:
+def trajectory_metrics(
+    pred: FloatArray, truth: FloatArray, has_orientation: bool
+) -> dict[str, float | None]:
     """ade_mm, start_mm, end_mm, ndq of one demo. pred, truth: (T, 7) poses in world mm."""
     if pred.shape != truth.shape or pred.shape[-1] != 7 or len(pred) == 0:
-        raise ValueError(f"trajectory_metrics: expected two (T, 7) arrays, got {pred.shape} "
-                         f"and {truth.shape}")
+        raise ValueError(
+            f"trajectory_metrics: expected two (T, 7) arrays, got {pred.shape} and {truth.shape}"
+        )
     err = np.linalg.norm(pred[:, :3] - truth[:, :3], axis=1)
-    return {"ade_mm": float(err.mean()), "start_mm": float(err[0]), "end_mm": float(err[-1]),
-            "ndq": float(np.mean(ndq(pred[:, 3:], truth[:, 3:]))) if has_orientation else None}
+    return {
+        "ade_mm": float(err.mean()),
+        "start_mm": float(err[0]),
+        "end_mm": float(err[-1]),
+        "ndq": float(np.mean(ndq(pred[:, 3:], truth[:, 3:]))) if has_orientation else None,
+    }
 
 
 def _poses_by_demo(df: pd.DataFrame) -> dict[str, FloatArray]:
-    return {str(d): g.sort_values("step")[POSE].to_numpy(np.float64)
-            for d, g in df.groupby("demo_id", sort=False)}
+    return {
+        str(d): g.sort_values("step")[POSE].to_numpy(np.float64)
+        for d, g in df.groupby("demo_id", sort=False)
+    }
 
 
 def score_demos(predictions: pd.DataFrame, truth: DemoSet) -> pd.DataFrame:
@@ -56,38 +64,56 @@ def score_demos(predictions: pd.DataFrame, truth: DemoSet) -> pd.DataFrame:
     true = _poses_by_demo(truth.trajectories)
     rows = []
     for demo, task, has_ori in truth.index[["demo_id", "task", "has_orientation"]].itertuples(
-            index=False):
+        index=False
+    ):
         if demo not in pred:
             raise ValueError(f"predictions: no rows for test demo {demo!r}")
         if pred[demo].shape != true[demo].shape:
-            raise ValueError(f"predictions: demo {demo!r} has {len(pred[demo])} steps, the "
-                             f"ground truth {len(true[demo])}")
+            raise ValueError(
+                f"predictions: demo {demo!r} has {len(pred[demo])} steps, the "
+                f"ground truth {len(true[demo])}"
+            )
         m = trajectory_metrics(pred[demo], true[demo], bool(has_ori))
-        rows.append({"demo_id": demo, "task": task, **{k: (np.nan if v is None else v)
-                                                        for k, v in m.items()}})
+        rows.append(
+            {
+                "demo_id": demo,
+                "task": task,
+                **{k: (np.nan if v is None else v) for k, v in m.items()},
+            }
+        )
     return pd.DataFrame(rows)
 
 
 def _summary(df: pd.DataFrame) -> dict[str, Any]:
     ndq_values = df["ndq"].dropna()
-    return {"n_demos": len(df),
-            "ade_mm": float(df["ade_mm"].mean()), "ade_mm_std": float(df["ade_mm"].std(ddof=0)),
-            "start_mm": float(df["start_mm"].mean()), "end_mm": float(df["end_mm"].mean()),
-            "ndq": float(ndq_values.mean()) if len(ndq_values) else None}
+    return {
+        "n_demos": len(df),
+        "ade_mm": float(df["ade_mm"].mean()),
+        "ade_mm_std": float(df["ade_mm"].std(ddof=0)),
+        "start_mm": float(df["start_mm"].mean()),
+        "end_mm": float(df["end_mm"].mean()),
+        "ndq": float(ndq_values.mean()) if len(ndq_values) else None,
+    }
 
 
 def summarise(per_demo: pd.DataFrame) -> dict[str, Any]:
     """{"all": summary, "tasks": {task: summary}} of a score_demos table."""
-    return {"all": _summary(per_demo),
-            "tasks": {str(t): _summary(g) for t, g in per_demo.groupby("task", sort=True)}}
+    return {
+        "all": _summary(per_demo),
+        "tasks": {str(t): _summary(g) for t, g in per_demo.groupby("task", sort=True)},
+    }
 
 
 class Predictor(Protocol):
     def predict(self, scenes: DemoSet) -> pd.DataFrame: ...
 
 
-def evaluate_models(models: Mapping[str, Predictor], request: DemoSet, truth: DemoSet,
-                    fit_seconds: dict[str, dict[str, Any]]) -> tuple[pd.DataFrame, dict[str, Any]]:
+def evaluate_models(
+    models: Mapping[str, Predictor],
+    request: DemoSet,
+    truth: DemoSet,
+    fit_seconds: dict[str, dict[str, Any]],
+) -> tuple[pd.DataFrame, dict[str, Any]]:
     """Every model predicts every scene of `request` (any units); scored in world mm.
 
     truth: world DemoSet of the same demos; fit_seconds: per model {"total": s | None,
@@ -117,9 +143,15 @@ def ade_table(metrics: dict[str, Any]) -> pd.DataFrame:
     rows = []
     for name, m in metrics["models"].items():
         for task, s in [("all", m["all"]), *m["tasks"].items()]:
-            rows.append({"label": f"{name} | {task}", "model": name, "task": task,
-                         "ade_mm": s["ade_mm"],
-                         "ade_mm_std": s["ade_mm_std"]})
+            rows.append(
+                {
+                    "label": f"{name} | {task}",
+                    "model": name,
+                    "task": task,
+                    "ade_mm": s["ade_mm"],
+                    "ade_mm_std": s["ade_mm_std"],
+                }
+            )
     return pd.DataFrame(rows, columns=["label", "model", "task", "ade_mm", "ade_mm_std"])
 
 

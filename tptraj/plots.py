@@ -26,13 +26,15 @@ from tptraj.data import DemoSet
 XYZ = ["x", "y", "z"]
 
 
-def prediction_figure(predictions: pd.DataFrame, truth: DemoSet, task: str,
-                      demo_ids: list[str]) -> Figure:
+def prediction_figure(
+    predictions: pd.DataFrame, truth: DemoSet, task: str, demo_ids: list[str]
+) -> Figure:
     """predictions: rows of every model (column `model`), world mm; truth: world DemoSet."""
     assert truth.trajectories is not None
     models = list(dict.fromkeys(predictions["model"]))
-    fig, axes = plt.subplots(len(models), 3, figsize=(11, 2.2 * len(models) + 0.6),
-                             squeeze=False, sharex=True)
+    fig, axes = plt.subplots(
+        len(models), 3, figsize=(11, 2.2 * len(models) + 0.6), squeeze=False, sharex=True
+    )
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     true = truth.trajectories[truth.trajectories["demo_id"].isin(demo_ids)]
     for r, name in enumerate(models):
@@ -70,8 +72,9 @@ def key_steps(demos: DemoSet, individual: str) -> tuple[int, int]:
 def correlation_figure(demos: DemoSet, task: str) -> Figure:
     """Scatter of gripper vs object coordinates at grasp and goal steps, per object and axis."""
     sub = demos.task(task)
-    objects = sorted(set.intersection(*sub.scenes.groupby("demo_id")["individual"]
-                                      .apply(set).tolist()))
+    objects = sorted(
+        set.intersection(*sub.scenes.groupby("demo_id")["individual"].apply(set).tolist())
+    )
     poses = sub.trajectory_array()
     rows = [(o, kind) for o in objects for kind in ("grasp", "goal")]
     fig, axes = plt.subplots(len(rows), 3, figsize=(10, 2.6 * len(rows) + 0.6), squeeze=False)
@@ -104,8 +107,14 @@ def ade_figure(table: pd.DataFrame) -> Figure:
     x = np.arange(len(tasks))
     for i, name in enumerate(models):
         sub = table[table["model"] == name].set_index("task").reindex(tasks)
-        ax.bar(x + i * width - 0.4 + width / 2, sub["ade_mm"], width,
-               yerr=sub["ade_mm_std"], label=name, capsize=2)
+        ax.bar(
+            x + i * width - 0.4 + width / 2,
+            sub["ade_mm"],
+            width,
+            yerr=sub["ade_mm_std"],
+            label=name,
+            capsize=2,
+        )
     ax.set_xticks(x, tasks)
     ax.set_ylabel("ADE (mm)")
     ax.set_title("test ADE per model and task (± std over demos)")
@@ -114,9 +123,14 @@ def ade_figure(table: pd.DataFrame) -> Figure:
     return fig
 
 
-def evaluation_figures(predictions: pd.DataFrame, truth_test: DemoSet, all_demos: DemoSet,
-                       table: pd.DataFrame, n_demos: int,
-                       rng: np.random.Generator) -> dict[str, Any]:
+def evaluation_figures(
+    predictions: pd.DataFrame,
+    truth_test: DemoSet,
+    all_demos: DemoSet,
+    table: pd.DataFrame,
+    n_demos: int,
+    rng: np.random.Generator,
+) -> dict[str, Any]:
     """Every evaluation figure by file name: predictions_<task>.png (n_demos random test
     demos), correlation_<task>.png (all aligned demos), ade.png."""
     out: dict[str, Any] = {"ade.png": ade_figure(table)}

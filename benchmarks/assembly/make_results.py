@@ -30,17 +30,25 @@ def main() -> None:
         path = Path(bench.runs) / str(seed) / paths.reports / "assembly_scores.json"
         scores = io.read_json(path)
         if scores["manifest"] != bench.manifest or int(scores["seed"]) != seed:
-            raise ValueError(f"{path}: scores of {scores['manifest']} seed {scores['seed']}, "
-                             f"expected {bench.manifest} seed {seed}")
+            raise ValueError(
+                f"{path}: scores of {scores['manifest']} seed {scores['seed']}, "
+                f"expected {bench.manifest} seed {seed}"
+            )
         rows.extend(scores["scores"])
     per_demo = pd.DataFrame(rows)
     per_demo["ndq"] = per_demo["ndq"].astype(float)
     splits = io.read_json(dataset / "splits.json")
     k = int(splits["files"][bench.manifest]["meta"]["num_train"])
-    results = {"models": aggregate(per_demo),
-               "meta": {"manifest": bench.manifest, "k_train": k, "seeds": list(bench.seeds),
-                        "protocol": "published_results.json -> protocol; open-loop prediction "
-                                    "from the initial ZED scene"}}
+    results = {
+        "models": aggregate(per_demo),
+        "meta": {
+            "manifest": bench.manifest,
+            "k_train": k,
+            "seeds": list(bench.seeds),
+            "protocol": "published_results.json -> protocol; open-loop prediction "
+            "from the initial ZED scene",
+        },
+    }
     io.write_json(results, bench.results_json)
     published = io.read_json(dataset / "published_results.json")
     text = render_results(results, published, bench.manifest, k)

@@ -88,7 +88,8 @@ evaluate:
   dpi: 90
 
 models:
-  tp_transformer: {preset: default}
+  # 10 static rotation copies per demo: one epoch = 495 demos; sized for ~3.5 min per seed on 2 cores
+  tp_transformer: {preset: default, max_epochs: 40, batch_size: 32, warmup_epochs: 2, patience: 40}
   tpgmm: {up_axis: z}
   kmp: {up_axis: z}
   tppromp: {up_axis: z}

@@ -39,13 +39,26 @@ def main() -> None:
         scores = demo_scores(pred, test.trajectories, orientation)
         for rec in scores.to_dict("records"):
             ndq = rec["ndq"]
-            rows.append({"model": name, "task": tasks[rec["demo_id"]],
-                         "seed": imp.assembly.seed, "demo_id": rec["demo_id"],
-                         "n_steps": int(rec["n_steps"]), "ade_mm": float(rec["ade_mm"]),
-                         "ndq": None if ndq != ndq else float(ndq)})
-    io.write_json({"manifest": imp.assembly.manifest, "seed": imp.assembly.seed,
-                   "ground_truth": f"{paths.demos} test split (padded, not preprocessed)",
-                   "scores": rows}, Path(paths.reports) / "assembly_scores.json")
+            rows.append(
+                {
+                    "model": name,
+                    "task": tasks[rec["demo_id"]],
+                    "seed": imp.assembly.seed,
+                    "demo_id": rec["demo_id"],
+                    "n_steps": int(rec["n_steps"]),
+                    "ade_mm": float(rec["ade_mm"]),
+                    "ndq": None if ndq != ndq else float(ndq),
+                }
+            )
+    io.write_json(
+        {
+            "manifest": imp.assembly.manifest,
+            "seed": imp.assembly.seed,
+            "ground_truth": f"{paths.demos} test split (padded, not preprocessed)",
+            "scores": rows,
+        },
+        Path(paths.reports) / "assembly_scores.json",
+    )
     print(f"score: seed {imp.assembly.seed}: {len(rows)} (model, test demo) scores")
 
 

@@ -23,8 +23,9 @@ class FrameConfig(ParamsSection):
     @model_validator(mode="after")
     def _some_frame(self) -> FrameConfig:
         if not (self.object_frames or self.paired_frames or self.global_frame):
-            raise ValueError("at least one of object_frames, paired_frames, global_frame "
-                             "must be true")
+            raise ValueError(
+                "at least one of object_frames, paired_frames, global_frame must be true"
+            )
         return self
 
 
@@ -65,8 +66,9 @@ class MeanConfig(ParamsSection):
 
 
 class RidgeConfig(ParamsSection):
-    lambdas: list[float] = Field(default_factory=lambda: [1e-3, 1e-2, 1e-1, 1.0, 10.0, 100.0],
-                                 min_length=1)
+    lambdas: list[float] = Field(
+        default_factory=lambda: [1e-3, 1e-2, 1e-1, 1.0, 10.0, 100.0], min_length=1
+    )
     default_lambda: float = Field(default=1.0, gt=0)  # used when there is no validation split
 
     @model_validator(mode="after")

@@ -17,8 +17,10 @@ class BenchmarkParams(ParamsSection):
     # the manifest's seeds that are run (the canonical manifests have 9871-9875)
     seeds: tuple[int, ...] = Field(default=(9871, 9872, 9873, 9874, 9875), min_length=1)
     # models trained and scored per seed (names of the model registry)
-    models: tuple[str, ...] = Field(default=("mean", "ridge", "frame_mean", "tpgmm", "kmp",
-                                             "tppromp", "tp_transformer"), min_length=1)
+    models: tuple[str, ...] = Field(
+        default=("mean", "ridge", "frame_mean", "tpgmm", "kmp", "tppromp", "tp_transformer"),
+        min_length=1,
+    )
     # per-seed run folders, relative to benchmarks/assembly; one folder name (the per-seed
     # stages reach the project root as ../../../..)
     runs: str = Field(default="runs", pattern=r"^[A-Za-z0-9_.-]+$")

@@ -24,8 +24,9 @@ class TriangulateParams(ParamsSection):
     @model_validator(mode="after")
     def _depth_order(self) -> TriangulateParams:
         if self.min_depth_mm >= self.max_depth_mm:
-            raise ValueError(f"min_depth_mm ({self.min_depth_mm}) must be < max_depth_mm "
-                             f"({self.max_depth_mm})")
+            raise ValueError(
+                f"min_depth_mm ({self.min_depth_mm}) must be < max_depth_mm ({self.max_depth_mm})"
+            )
         return self
 
 

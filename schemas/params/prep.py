@@ -76,6 +76,8 @@ class AugmentParams(ParamsSection):
     @model_validator(mode="after")
     def _range(self) -> AugmentParams:
         if not self.angle_max_deg > self.angle_min_deg:
-            raise ValueError(f"augment: expected angle_max_deg > angle_min_deg, got "
-                             f"[{self.angle_min_deg}, {self.angle_max_deg})")
+            raise ValueError(
+                f"augment: expected angle_max_deg > angle_min_deg, got "
+                f"[{self.angle_min_deg}, {self.angle_max_deg})"
+            )
         return self

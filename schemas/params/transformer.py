@@ -25,18 +25,42 @@ Preset = Literal["thesis", "default"]
 
 PRESETS: dict[str, dict[str, Any]] = {
     "thesis": {
-        "d_model": 32, "n_heads": 8, "n_encoder_layers": 3, "n_decoder_layers": 3,
-        "d_ff": 2048, "dropout": 0.2, "causal": False,
-        "lr": 1e-3, "lr_schedule": "constant", "warmup_epochs": 0, "min_lr_ratio": 1.0,
-        "weight_decay": 0.0, "grad_clip": None, "batch_size": None,
-        "max_epochs": 20000, "patience": 1000, "checkpoint_every": 10,
+        "d_model": 32,
+        "n_heads": 8,
+        "n_encoder_layers": 3,
+        "n_decoder_layers": 3,
+        "d_ff": 2048,
+        "dropout": 0.2,
+        "causal": False,
+        "lr": 1e-3,
+        "lr_schedule": "constant",
+        "warmup_epochs": 0,
+        "min_lr_ratio": 1.0,
+        "weight_decay": 0.0,
+        "grad_clip": None,
+        "batch_size": None,
+        "max_epochs": 20000,
+        "patience": 1000,
+        "checkpoint_every": 10,
     },
     "default": {
-        "d_model": 64, "n_heads": 4, "n_encoder_layers": 2, "n_decoder_layers": 2,
-        "d_ff": 256, "dropout": 0.1, "causal": False,
-        "lr": 2e-3, "lr_schedule": "cosine", "warmup_epochs": 10, "min_lr_ratio": 0.05,
-        "weight_decay": 0.0, "grad_clip": 1.0, "batch_size": 15,
-        "max_epochs": 400, "patience": 100, "checkpoint_every": 10,
+        "d_model": 64,
+        "n_heads": 4,
+        "n_encoder_layers": 2,
+        "n_decoder_layers": 2,
+        "d_ff": 256,
+        "dropout": 0.1,
+        "causal": False,
+        "lr": 2e-3,
+        "lr_schedule": "cosine",
+        "warmup_epochs": 10,
+        "min_lr_ratio": 0.05,
+        "weight_decay": 0.0,
+        "grad_clip": 1.0,
+        "batch_size": 15,
+        "max_epochs": 400,
+        "patience": 100,
+        "checkpoint_every": 10,
     },
 }
 
@@ -87,9 +111,11 @@ class TransformerParams(ParamsSection):
     @model_validator(mode="after")
     def _check_heads(self) -> TransformerParams:
         if self.d_model % self.n_heads:
-            raise ValueError(f"d_model ({self.d_model}) must be divisible by n_heads "
-                             f"({self.n_heads})")
+            raise ValueError(
+                f"d_model ({self.d_model}) must be divisible by n_heads ({self.n_heads})"
+            )
         if self.d_model % 2:
-            raise ValueError(f"d_model must be even for the sinusoidal encoding, got "
-                             f"{self.d_model}")
+            raise ValueError(
+                f"d_model must be even for the sinusoidal encoding, got {self.d_model}"
+            )
         return self

@@ -51,9 +51,11 @@ def _node(doc: dict[str, Any], key: str, path: str) -> np.ndarray:
 
 def _shape(a: np.ndarray, shapes: tuple[tuple[int, int], ...], key: str, path: str) -> None:
     if a.shape not in shapes:
-        raise CalibrationError(f"{path}: node '{key}': expected shape "
-                               f"{' or '.join(f'{r}x{c}' for r, c in shapes)}, got "
-                               f"{a.shape[0]}x{a.shape[1]}")
+        raise CalibrationError(
+            f"{path}: node '{key}': expected shape "
+            f"{' or '.join(f'{r}x{c}' for r, c in shapes)}, got "
+            f"{a.shape[0]}x{a.shape[1]}"
+        )
 
 
 def _check_rotation(rot: np.ndarray, key: str, path: str) -> None:
@@ -69,8 +71,7 @@ def read_calibration(path: str | Path) -> StereoCalibration:
     doc = read_json(path)
     if not isinstance(doc, dict):
         raise CalibrationError(f"{p}: expected a JSON object, got {type(doc).__name__}")
-    for key in ("format_version", "units", "image_width", "image_height", "rectified",
-                "source"):
+    for key in ("format_version", "units", "image_width", "image_height", "rectified", "source"):
         if doc.get(key) is None:
             raise CalibrationError(f"{p}: field '{key}' missing (required by formats.md §3)")
     if doc["units"] != "mm":
@@ -84,22 +85,29 @@ def read_calibration(path: str | Path) -> StereoCalibration:
         K = mats[k]
         _shape(K, ((3, 3),), k, p)
         if not np.allclose(K[2], [0, 0, 1]):
-            raise CalibrationError(f"{p}: node '{k}': bottom row expected (0, 0, 1), got "
-                                   f"{K[2].tolist()}")
+            raise CalibrationError(
+                f"{p}: node '{k}': bottom row expected (0, 0, 1), got {K[2].tolist()}"
+            )
         if K[0, 0] <= 0 or K[1, 1] <= 0:
-            raise CalibrationError(f"{p}: node '{k}': expected fx > 0 and fy > 0, got "
-                                   f"fx={K[0, 0]}, fy={K[1, 1]}")
+            raise CalibrationError(
+                f"{p}: node '{k}': expected fx > 0 and fy > 0, got fx={K[0, 0]}, fy={K[1, 1]}"
+            )
         if not (0 <= K[0, 2] <= w and 0 <= K[1, 2] <= h):
-            raise CalibrationError(f"{p}: node '{k}': principal point ({K[0, 2]}, {K[1, 2]}) "
-                                   f"outside the image {w}x{h}")
+            raise CalibrationError(
+                f"{p}: node '{k}': principal point ({K[0, 2]}, {K[1, 2]}) outside the image {w}x{h}"
+            )
         if abs(K[0, 0] / K[1, 1] - 1) > 0.02:
-            warnings.warn(f"{p}: node '{k}': fx/fy = {K[0, 0] / K[1, 1]:.4f} differs from 1 by "
-                          "more than 2 %", stacklevel=2)
+            warnings.warn(
+                f"{p}: node '{k}': fx/fy = {K[0, 0] / K[1, 1]:.4f} differs from 1 by more than 2 %",
+                stacklevel=2,
+            )
     for k in ("D1", "D2"):
         D = mats[k]
         if min(D.shape) != 1 or D.size not in DIST_LENGTHS:
-            raise CalibrationError(f"{p}: node '{k}': expected 1xn with n in {DIST_LENGTHS}, "
-                                   f"got {D.shape[0]}x{D.shape[1]}")
+            raise CalibrationError(
+                f"{p}: node '{k}': expected 1xn with n in {DIST_LENGTHS}, "
+                f"got {D.shape[0]}x{D.shape[1]}"
+            )
     _shape(mats["R"], ((3, 3),), "R", p)
     _check_rotation(mats["R"], "R", p)
     _shape(mats["T"], ((3, 1), (1, 3)), "T", p)
@@ -108,20 +116,34 @@ def read_calibration(path: str | Path) -> StereoCalibration:
     lo, hi = BASELINE_RANGE_MM
     if not lo <= base <= hi:
         hint = " (a file in metres?)" if base < lo / 100 else ""
-        raise CalibrationError(f"{p}: node 'T': baseline ‖T‖ = {base:.4g} mm outside "
-                               f"{lo:g}-{hi:g} mm{hint}")
+        raise CalibrationError(
+            f"{p}: node 'T': baseline ‖T‖ = {base:.4g} mm outside {lo:g}-{hi:g} mm{hint}"
+        )
     rectified = doc["rectified"]
     if not isinstance(rectified, bool):
         raise CalibrationError(f"{p}: field 'rectified': expected true/false, got {rectified!r}")
-    if rectified and (np.any(mats["D1"] != 0) or np.any(mats["D2"] != 0)
-                      or not np.allclose(mats["R"], np.eye(3))):
-        raise CalibrationError(f"{p}: field 'rectified' is true but D1/D2 are not zero or R is "
-                               "not the identity (expected rectified parameters)")
+    if rectified and (
+        np.any(mats["D1"] != 0) or np.any(mats["D2"] != 0) or not np.allclose(mats["R"], np.eye(3))
+    ):
+        raise CalibrationError(
+            f"{p}: field 'rectified' is true but D1/D2 are not zero or R is "
+            "not the identity (expected rectified parameters)"
+        )
     rms = doc.get("rms_px")
     if isinstance(rms, int | float) and rms > 1:
         warnings.warn(f"{p}: rms_px = {rms} > 1 px", stacklevel=2)
-    return StereoCalibration(mats["K1"], mats["D1"].ravel(), mats["K2"], mats["D2"].ravel(),
-                             mats["R"], T, w, h, rectified, str(doc["source"]))
+    return StereoCalibration(
+        mats["K1"],
+        mats["D1"].ravel(),
+        mats["K2"],
+        mats["D2"].ravel(),
+        mats["R"],
+        T,
+        w,
+        h,
+        rectified,
+        str(doc["source"]),
+    )
 
 
 def _rigid4(doc: dict[str, Any], keys: tuple[str, ...], path: str) -> np.ndarray:
@@ -129,8 +151,9 @@ def _rigid4(doc: dict[str, Any], keys: tuple[str, ...], path: str) -> np.ndarray
     m = _node(doc, key, path)
     _shape(m, ((4, 4),), key, path)
     if not np.allclose(m[3], [0, 0, 0, 1]):
-        raise CalibrationError(f"{path}: node '{key}': bottom row expected (0, 0, 0, 1), got "
-                               f"{m[3].tolist()}")
+        raise CalibrationError(
+            f"{path}: node '{key}': bottom row expected (0, 0, 0, 1), got {m[3].tolist()}"
+        )
     _check_rotation(m[:3, :3], key, path)
     return m
 
@@ -168,8 +191,10 @@ def read_templates(path: str | Path, min_ratio: float = 0.05) -> dict[str, dict[
     doc = _units_mm(read_json(path), p)
     templates = doc.get("templates")
     if not isinstance(templates, dict) or not templates:
-        raise CalibrationError(f"{p}: field 'templates': expected a non-empty object "
-                               f"type -> markers mapping, got {templates!r:.80}")
+        raise CalibrationError(
+            f"{p}: field 'templates': expected a non-empty object "
+            f"type -> markers mapping, got {templates!r:.80}"
+        )
     out: dict[str, dict[str, FloatArray]] = {}
     for otype, markers in templates.items():
         if not isinstance(markers, dict) or len(markers) < 3:
@@ -182,13 +207,16 @@ def read_templates(path: str | Path, min_ratio: float = 0.05) -> dict[str, dict[
             except (TypeError, ValueError):
                 a = np.zeros(0)
             if a.shape != (3,) or not np.all(np.isfinite(a)):
-                raise CalibrationError(f"{p}: templates.{otype}.{name}: expected [x, y, z] "
-                                       f"finite mm, got {xyz!r}")
+                raise CalibrationError(
+                    f"{p}: templates.{otype}.{name}: expected [x, y, z] finite mm, got {xyz!r}"
+                )
             pts[name] = a
         ratio = collinearity_ratio(np.stack(list(pts.values())))
         if ratio <= min_ratio:
-            raise CalibrationError(f"{p}: templates.{otype}: markers are collinear "
-                                   f"(σ2/σ1 = {ratio:.3g}, expected > {min_ratio})")
+            raise CalibrationError(
+                f"{p}: templates.{otype}: markers are collinear "
+                f"(σ2/σ1 = {ratio:.3g}, expected > {min_ratio})"
+            )
         out[otype] = pts
     return out
 
@@ -208,8 +236,10 @@ def read_demos_csv(path: str | Path) -> list[DemoEntry]:
         rows = list(csv.reader(handle))
     expected = ["demo_id", "task", "individuals", "notes"]
     if not rows or [c.strip() for c in rows[0]] != expected:
-        raise CalibrationError(f"{p}: row 1: expected header {','.join(expected)}, got "
-                               f"{','.join(rows[0]) if rows else '(empty file)'}")
+        raise CalibrationError(
+            f"{p}: row 1: expected header {','.join(expected)}, got "
+            f"{','.join(rows[0]) if rows else '(empty file)'}"
+        )
     out, seen = [], set()
     for r, cells in enumerate(rows[1:], start=2):
         if not cells:
@@ -218,8 +248,9 @@ def read_demos_csv(path: str | Path) -> list[DemoEntry]:
             raise CalibrationError(f"{p}: row {r}: expected 4 columns, got {len(cells)}")
         demo, task, inds, notes = (c.strip() for c in cells)
         if not demo or demo in seen:
-            raise CalibrationError(f"{p}: row {r} column 1: expected a unique non-empty demo_id, "
-                                   f"got {demo!r}")
+            raise CalibrationError(
+                f"{p}: row {r} column 1: expected a unique non-empty demo_id, got {demo!r}"
+            )
         if not task:
             raise CalibrationError(f"{p}: row {r} column 2: expected a task name, got ''")
         seen.add(demo)
@@ -227,8 +258,10 @@ def read_demos_csv(path: str | Path) -> list[DemoEntry]:
         for item in filter(None, (s.strip() for s in inds.split(";"))):
             inst, sep, otype = item.partition("=")
             if not sep or not inst.strip() or not otype.strip() or inst.strip() in pairs:
-                raise CalibrationError(f"{p}: row {r} column 3: expected unique "
-                                       f"'instance=type' pairs separated by ';', got {item!r}")
+                raise CalibrationError(
+                    f"{p}: row {r} column 3: expected unique "
+                    f"'instance=type' pairs separated by ';', got {item!r}"
+                )
             pairs[inst.strip()] = otype.strip()
         if not pairs:
             raise CalibrationError(f"{p}: row {r} column 3: expected ≥ 1 'instance=type' pair")
@@ -236,4 +269,3 @@ def read_demos_csv(path: str | Path) -> list[DemoEntry]:
     if not out:
         raise CalibrationError(f"{p}: no demo rows (expected ≥ 1 after the header)")
     return out
-

@@ -103,14 +103,18 @@ def _parse_coords(path: str, coords: list[str], row: int) -> list[int]:
     """Candidate index per triplet from the coords row, e.g. x,y,likelihood,x2,y2,likelihood2."""
     cells = coords[1:]
     if len(cells) % 3:
-        raise DlcFormatError(f"{path}: row {row}: column count {len(cells)} after the index is "
-                             "not a multiple of 3 (expected x,y,likelihood triplets)")
+        raise DlcFormatError(
+            f"{path}: row {row}: column count {len(cells)} after the index is "
+            "not a multiple of 3 (expected x,y,likelihood triplets)"
+        )
     candidates = []
     for j in range(0, len(cells), 3):
-        trip = cells[j:j + 3]
+        trip = cells[j : j + 3]
         if trip == ["x", "y", "z"]:
-            raise DlcFormatError(f"{path}: row {row} column {j + 2}: a 3D file (x,y,z) where a "
-                                 "2D file (x,y,likelihood) is expected")
+            raise DlcFormatError(
+                f"{path}: row {row} column {j + 2}: a 3D file (x,y,z) where a "
+                "2D file (x,y,likelihood) is expected"
+            )
         m = re.fullmatch(r"x(\d*)", trip[0])
         suffix = m.group(1) if m else None
         if suffix is None or trip[1:] != [f"y{suffix}", f"likelihood{suffix}"]:
@@ -122,8 +126,9 @@ def _parse_coords(path: str, coords: list[str], row: int) -> list[int]:
     return candidates
 
 
-def read_dlc_csv(path: str | Path, pcutoff: float,
-                 image_size: tuple[int, int] | None = None) -> DlcTable:
+def read_dlc_csv(
+    path: str | Path, pcutoff: float, image_size: tuple[int, int] | None = None
+) -> DlcTable:
     """Read a single- or multi-animal DLC 2D CSV.
 
     pcutoff: likelihood below it is missing. image_size: (width, height) for the bounds check
@@ -137,14 +142,17 @@ def read_dlc_csv(path: str | Path, pcutoff: float,
     header = [_split(line) for line in head[:n_head]]
     first_data = _split(head[n_head])[0] if head[n_head].strip() else ""
     if not re.fullmatch(r"\d+", first_data):
-        raise DlcFormatError(f"{name}: row {n_head + 1} column 1: expected the first data row "
-                             f"(an integer frame index) after {n_head} header rows, got "
-                             f"{first_data!r}")
+        raise DlcFormatError(
+            f"{name}: row {n_head + 1} column 1: expected the first data row "
+            f"(an integer frame index) after {n_head} header rows, got "
+            f"{first_data!r}"
+        )
     width = len(header[-1])
     for r, cells in enumerate(header):
         if len(cells) != width:
-            raise DlcFormatError(f"{name}: row {r + 1}: {len(cells)} columns, expected {width} "
-                                 "(as the coords row)")
+            raise DlcFormatError(
+                f"{name}: row {r + 1}: {len(cells)} columns, expected {width} (as the coords row)"
+            )
     candidates = _parse_coords(name, header[-1], n_head)
     level = {v: header[i][1:] for i, v in enumerate(variant)}
     inds = level.get("individuals", [SINGLE_ANIMAL] * (width - 1))
@@ -155,14 +163,18 @@ def read_dlc_csv(path: str | Path, pcutoff: float,
     for t, cand in enumerate(candidates):
         j = 3 * t
         ind, part = inds[j], parts[j]
-        if inds[j:j + 3] != [ind] * 3 or parts[j:j + 3] != [part] * 3:
-            raise DlcFormatError(f"{name}: row {n_head - 1} column {j + 2}: the triplet's three "
-                                 f"columns name different individuals/bodyparts: "
-                                 f"{list(zip(inds[j:j + 3], parts[j:j + 3], strict=True))}")
+        if inds[j : j + 3] != [ind] * 3 or parts[j : j + 3] != [part] * 3:
+            raise DlcFormatError(
+                f"{name}: row {n_head - 1} column {j + 2}: the triplet's three "
+                f"columns name different individuals/bodyparts: "
+                f"{list(zip(inds[j : j + 3], parts[j : j + 3], strict=True))}"
+            )
         if (ind, part, cand) in seen:
-            raise DlcFormatError(f"{name}: row {n_head - 1} column {j + 2}: duplicate "
-                                 f"(individual, bodypart) ({ind!r}, {part!r})"
-                                 + (f" candidate {cand + 1}" if cand else ""))
+            raise DlcFormatError(
+                f"{name}: row {n_head - 1} column {j + 2}: duplicate "
+                f"(individual, bodypart) ({ind!r}, {part!r})"
+                + (f" candidate {cand + 1}" if cand else "")
+            )
         seen.add((ind, part, cand))
         if (ind, part) not in keys:
             keys.append((ind, part))
@@ -177,8 +189,10 @@ def read_dlc_csv(path: str | Path, pcutoff: float,
     bad = (lik_all < 0) | (lik_all > 1)
     if bad.any():
         r, t = np.argwhere(bad)[0]
-        raise DlcFormatError(f"{name}: row {n_head + r + 1} column {3 * t + 4}: likelihood "
-                             f"outside [0, 1]: {lik_all[r, t]}")
+        raise DlcFormatError(
+            f"{name}: row {n_head + r + 1} column {3 * t + 4}: likelihood "
+            f"outside [0, 1]: {lik_all[r, t]}"
+        )
     zero = np.all(trip == 0.0, axis=2)
     nan_xy = np.isnan(trip[:, :, :2]).any(axis=2)
     nan_lik = np.isnan(lik_all) & ~nan_xy
@@ -209,21 +223,31 @@ def read_dlc_csv(path: str | Path, pcutoff: float,
     return DlcTable(name, frames, keys, xy, lik, counts)
 
 
-def _read_body(name: str, path: str | Path, n_head: int,
-               width: int) -> tuple[np.ndarray, FloatArray]:
+def _read_body(
+    name: str, path: str | Path, n_head: int, width: int
+) -> tuple[np.ndarray, FloatArray]:
     """(frames (F,), values (F, width − 1)) of the data rows; empty cells are NaN."""
     with open(path, encoding="utf-8", newline="") as handle:
         lines = handle.read().splitlines()[n_head:]
     # pandas pads a short row with NaN without a word: a truncated row must not pass as missing
     for r, line in enumerate(lines):
         if line.strip() and line.count(",") + 1 != width:
-            raise DlcFormatError(f"{name}: row {n_head + r + 1}: {line.count(',') + 1} columns, "
-                                 f"expected {width} (as the header)")
+            raise DlcFormatError(
+                f"{name}: row {n_head + r + 1}: {line.count(',') + 1} columns, "
+                f"expected {width} (as the header)"
+            )
     # fast path: the C parser reads clean numeric files directly; any oddity (a text cell)
     # falls back to the string path, which names the offending cell
     try:
-        fast = pd.read_csv(path, header=None, skiprows=n_head, na_values=[""],
-                           keep_default_na=False, dtype=np.float64, engine="c")
+        fast = pd.read_csv(
+            path,
+            header=None,
+            skiprows=n_head,
+            na_values=[""],
+            keep_default_na=False,
+            dtype=np.float64,
+            engine="c",
+        )
         if fast.shape[1] == width:
             idx = fast.iloc[:, 0].to_numpy()
             if np.isfinite(idx).all() and (idx == np.round(idx)).all() and (idx >= 0).all():
@@ -239,8 +263,10 @@ def _read_body(name: str, path: str | Path, n_head: int,
     ok = np.array([bool(re.fullmatch(r"\d+", str(c).strip())) for c in index_cells])
     if not ok.all():
         r = int(np.flatnonzero(~ok)[0])
-        raise DlcFormatError(f"{name}: row {n_head + r + 1} column 1: index not integer "
-                             f"(expected a frame number), got {index_cells[r]!r}")
+        raise DlcFormatError(
+            f"{name}: row {n_head + r + 1} column 1: index not integer "
+            f"(expected a frame number), got {index_cells[r]!r}"
+        )
     frames = index_cells.astype(np.int64)
     _check_increasing(name, n_head, frames)
     values = raw.iloc[:, 1:].replace(r"^\s*$", "nan", regex=True)
@@ -248,8 +274,10 @@ def _read_body(name: str, path: str | Path, n_head: int,
     bad = np.isnan(numeric) & (values.to_numpy(dtype=str) != "nan")
     if bad.any():
         r, c = np.argwhere(bad)[0]
-        raise DlcFormatError(f"{name}: row {n_head + r + 1} column {c + 2}: expected a number "
-                             f"or an empty cell, got {values.iat[r, c]!r}")
+        raise DlcFormatError(
+            f"{name}: row {n_head + r + 1} column {c + 2}: expected a number "
+            f"or an empty cell, got {values.iat[r, c]!r}"
+        )
     return frames, numeric
 
 
@@ -257,12 +285,15 @@ def _check_increasing(name: str, n_head: int, frames: np.ndarray) -> None:
     steps = np.diff(frames)
     if (steps <= 0).any():
         r = int(np.flatnonzero(steps <= 0)[0]) + 1
-        raise DlcFormatError(f"{name}: row {n_head + r + 1} column 1: index not strictly "
-                             f"increasing (frame {frames[r]} after {frames[r - 1]})")
+        raise DlcFormatError(
+            f"{name}: row {n_head + r + 1} column 1: index not strictly "
+            f"increasing (frame {frames[r]} after {frames[r - 1]})"
+        )
 
 
-def check_stereo_pair(left: DlcTable, right: DlcTable,
-                      allow_truncate: bool = False) -> tuple[DlcTable, DlcTable, int]:
+def check_stereo_pair(
+    left: DlcTable, right: DlcTable, allow_truncate: bool = False
+) -> tuple[DlcTable, DlcTable, int]:
     """Same keypoints in both views, frame counts within 1 (or any with allow_truncate).
 
     Returns both tables restricted to their common frames and the number of frames dropped.
@@ -270,14 +301,18 @@ def check_stereo_pair(left: DlcTable, right: DlcTable,
     if set(left.keys) != set(right.keys):
         only_l = sorted(set(left.keys) - set(right.keys))
         only_r = sorted(set(right.keys) - set(left.keys))
-        raise DlcFormatError(f"{left.path} / {right.path}: different individual/bodypart sets "
-                             f"in the left and right files (left only {only_l}, right only "
-                             f"{only_r})")
+        raise DlcFormatError(
+            f"{left.path} / {right.path}: different individual/bodypart sets "
+            f"in the left and right files (left only {only_l}, right only "
+            f"{only_r})"
+        )
     diff = abs(len(left.frames) - len(right.frames))
     if diff > 1 and not allow_truncate:
-        raise DlcFormatError(f"{left.path} / {right.path}: left has {len(left.frames)} frames, "
-                             f"right {len(right.frames)}: expected a difference ≤ 1 "
-                             "(set allow_truncate to accept)")
+        raise DlcFormatError(
+            f"{left.path} / {right.path}: left has {len(left.frames)} frames, "
+            f"right {len(right.frames)}: expected a difference ≤ 1 "
+            "(set allow_truncate to accept)"
+        )
     common = np.intersect1d(left.frames, right.frames)
     order = [right.keys.index(k) for k in left.keys]
 

@@ -22,8 +22,9 @@ from tptraj.geometry import FloatArray, quat_from_scalar_first
 
 SENTINEL_ABS = 1e20
 QUAT_NORM_TOL = 1e-3
-KNOWN_STATES = frozenset({"OK", "Missing", "Too Few Markers", "Disabled",
-                          "Partially Out of Volume", "Out of Volume"})
+KNOWN_STATES = frozenset(
+    {"OK", "Missing", "Too Few Markers", "Disabled", "Partially Out of Volume", "Out of Volume"}
+)
 POSE_COLUMNS = ("Q0", "Qx", "Qy", "Qz", "Tx", "Ty", "Tz", "Error")
 
 
@@ -51,50 +52,62 @@ class ToolTrack:
     n_high_error: int
 
 
-def _check_pose(path: str, rows: np.ndarray, q_wxyz: FloatArray, pos: FloatArray,
-                valid: np.ndarray, col: str) -> tuple[FloatArray, np.ndarray]:
+def _check_pose(
+    path: str, rows: np.ndarray, q_wxyz: FloatArray, pos: FloatArray, valid: np.ndarray, col: str
+) -> tuple[FloatArray, np.ndarray]:
     """Sentinels → invalid; zero or non-unit quaternions in valid rows → reject."""
-    sentinel = (np.abs(q_wxyz) > SENTINEL_ABS).any(axis=1) \
-        | (np.abs(pos) > SENTINEL_ABS).any(axis=1)
+    sentinel = (np.abs(q_wxyz) > SENTINEL_ABS).any(axis=1) | (np.abs(pos) > SENTINEL_ABS).any(
+        axis=1
+    )
     valid = valid & ~sentinel & np.isfinite(q_wxyz).all(axis=1) & np.isfinite(pos).all(axis=1)
     norm = np.linalg.norm(q_wxyz, axis=1)
     zero = valid & (norm == 0)
     if zero.any():
         r = int(np.flatnonzero(zero)[0])
-        raise NdiFormatError(f"{path}: row {rows[r]} column {col}: a zero quaternion in an OK "
-                             "row (expected a unit quaternion)")
+        raise NdiFormatError(
+            f"{path}: row {rows[r]} column {col}: a zero quaternion in an OK "
+            "row (expected a unit quaternion)"
+        )
     off = valid & (np.abs(norm - 1) > QUAT_NORM_TOL)
     if off.any():
         r = int(np.flatnonzero(off)[0])
-        raise NdiFormatError(f"{path}: row {rows[r]} column {col}: quaternion norm "
-                             f"{norm[r]:.6f}, expected 1 ± {QUAT_NORM_TOL:g}")
+        raise NdiFormatError(
+            f"{path}: row {rows[r]} column {col}: quaternion norm "
+            f"{norm[r]:.6f}, expected 1 ± {QUAT_NORM_TOL:g}"
+        )
     q = np.tile([0.0, 0.0, 0.0, 1.0], (len(valid), 1))
     q[valid] = quat_from_scalar_first(q_wxyz[valid] / norm[valid, None])
     return q, valid
 
 
-def _check_order(path: str, rows: np.ndarray, frame: np.ndarray, time: FloatArray,
-                 frame_col: str, time_col: str) -> None:
+def _check_order(
+    path: str, rows: np.ndarray, frame: np.ndarray, time: FloatArray, frame_col: str, time_col: str
+) -> None:
     step = np.diff(frame)
     if (step <= 0).any():
         r = int(np.flatnonzero(step <= 0)[0]) + 1
         what = "duplicated" if step[r - 1] == 0 else "non-monotonic"
-        raise NdiFormatError(f"{path}: row {rows[r]} column {frame_col}: frame numbers "
-                             f"{what} ({frame[r]} after {frame[r - 1]}; expected increasing)")
+        raise NdiFormatError(
+            f"{path}: row {rows[r]} column {frame_col}: frame numbers "
+            f"{what} ({frame[r]} after {frame[r - 1]}; expected increasing)"
+        )
     dt = np.diff(time)
     back = np.isfinite(dt) & (dt < 0)
     if back.any():
         r = int(np.flatnonzero(back)[0]) + 1
-        raise NdiFormatError(f"{path}: row {rows[r]} column {time_col}: timestamp goes "
-                             f"backwards ({time[r]} after {time[r - 1]})")
+        raise NdiFormatError(
+            f"{path}: row {rows[r]} column {time_col}: timestamp goes "
+            f"backwards ({time[r]} after {time[r - 1]})"
+        )
 
 
 def _float(path: str, row: int, col: str, cell: str) -> float:
     try:
         return float(cell) if cell.strip() else np.nan
     except ValueError:
-        raise NdiFormatError(f"{path}: row {row} column {col}: expected a number, got "
-                             f"{cell!r}") from None
+        raise NdiFormatError(
+            f"{path}: row {row} column {col}: expected a number, got {cell!r}"
+        ) from None
 
 
 def read_ndi_track_csv(path: str | Path, tool: str | None = None) -> ToolTrack:
@@ -108,8 +121,9 @@ def read_ndi_track_csv(path: str | Path, tool: str | None = None) -> ToolTrack:
         raise NdiFormatError(f"{p}: row 1: empty file (expected an NDI Track header)")
     header = [c.strip() for c in rows[0]]
     if not header or header[0] != "Tools":
-        raise NdiFormatError(f"{p}: row 1 column 1: expected 'Tools', got "
-                             f"{header[0] if header else ''!r}")
+        raise NdiFormatError(
+            f"{p}: row 1 column 1: expected 'Tools', got {header[0] if header else ''!r}"
+        )
     starts = [i for i, c in enumerate(header) if c.lower().startswith("port")]
     if not starts:
         raise NdiFormatError(f"{p}: row 1: required column 'Port' missing (no tool block)")
@@ -124,8 +138,10 @@ def read_ndi_track_csv(path: str | Path, tool: str | None = None) -> ToolTrack:
                 cols[name] = s + names.index(name)
         for name in ("Frame", "State", *POSE_COLUMNS):
             if name not in cols:
-                raise NdiFormatError(f"{p}: row 1: required column '{name}' missing in tool "
-                                     f"block {b + 1} (columns {s + 1}-{end})")
+                raise NdiFormatError(
+                    f"{p}: row 1: required column '{name}' missing in tool "
+                    f"block {b + 1} (columns {s + 1}-{end})"
+                )
         blocks.append((s, cols))
     data = [(i + 1, r) for i, r in enumerate(rows[1:], start=1) if any(c.strip() for c in r)]
     labels = [[r[s].strip() if s < len(r) else "" for s, _ in blocks] for _, r in data[:1]]
@@ -134,8 +150,10 @@ def read_ndi_track_csv(path: str | Path, tool: str | None = None) -> ToolTrack:
         first = labels[0] if labels else [header[s] for s, _ in blocks]
         hits = [b for b, label in enumerate(first) if tool is not None and tool in label]
         if len(hits) != 1:
-            raise NdiFormatError(f"{p}: row 2: expected exactly one tool block whose port label "
-                                 f"contains {tool!r}, got labels {first}")
+            raise NdiFormatError(
+                f"{p}: row 2: expected exactly one tool block whose port label "
+                f"contains {tool!r}, got labels {first}"
+            )
         pick = hits[0]
     s, cols = blocks[pick]
     n = len(data)
@@ -150,20 +168,26 @@ def read_ndi_track_csv(path: str | Path, tool: str | None = None) -> ToolTrack:
         try:
             count = int(cells[0])
         except ValueError:
-            raise NdiFormatError(f"{p}: row {r} column Tools: expected the tool count, got "
-                                 f"{cells[0]!r}") from None
+            raise NdiFormatError(
+                f"{p}: row {r} column Tools: expected the tool count, got {cells[0]!r}"
+            ) from None
         if count != len(blocks):
-            raise NdiFormatError(f"{p}: row {r} column Tools: tool count {count} disagrees "
-                                 f"with the header's {len(blocks)} tool blocks")
+            raise NdiFormatError(
+                f"{p}: row {r} column Tools: tool count {count} disagrees "
+                f"with the header's {len(blocks)} tool blocks"
+            )
         state = cells[cols["State"]].strip()
         if state not in KNOWN_STATES:
-            raise NdiFormatError(f"{p}: row {r} column State: unknown state {state!r}, expected "
-                                 f"one of {sorted(KNOWN_STATES)}")
+            raise NdiFormatError(
+                f"{p}: row {r} column State: unknown state {state!r}, expected "
+                f"one of {sorted(KNOWN_STATES)}"
+            )
         try:
             frame[i] = int(cells[cols["Frame"]])
         except ValueError:
-            raise NdiFormatError(f"{p}: row {r} column Frame: expected an integer, got "
-                                 f"{cells[cols['Frame']]!r}") from None
+            raise NdiFormatError(
+                f"{p}: row {r} column Frame: expected an integer, got {cells[cols['Frame']]!r}"
+            ) from None
         if "Time [sec]" in cols:
             time[i] = _float(p, r, "Time [sec]", cells[cols["Time [sec]"]])
         valid[i] = state == "OK"
@@ -173,8 +197,17 @@ def read_ndi_track_csv(path: str | Path, tool: str | None = None) -> ToolTrack:
     q, valid = _check_pose(p, line, vals[:, :4], vals[:, 4:7], valid, "Q0")
     pos = np.where(valid[:, None], vals[:, 4:7], np.nan)
     err = np.where(valid, vals[:, 7], np.nan)
-    return ToolTrack(p, labels[0][pick] if labels else header[s], frame, time, pos, q, valid,
-                     err, int(np.sum(err > 1.0)))
+    return ToolTrack(
+        p,
+        labels[0][pick] if labels else header[s],
+        frame,
+        time,
+        pos,
+        q,
+        valid,
+        err,
+        int(np.sum(err > 1.0)),
+    )
 
 
 _LABVIEW_TOOL = re.compile(r"^Tool\s+(\d+)\s*:(.*)$")
@@ -185,8 +218,10 @@ def _labview_time(path: str, row: int, cell: str) -> float:
     try:
         return datetime.strptime(cell.strip(), "%Y-%m-%d-%H-%M-%S.%f").timestamp()
     except ValueError:
-        raise NdiFormatError(f"{path}: row {row} column 2: expected a timestamp "
-                             f"YYYY-MM-DD-HH-MM-SS.ffffff, got {cell.strip()!r}") from None
+        raise NdiFormatError(
+            f"{path}: row {row} column 2: expected a timestamp "
+            f"YYYY-MM-DD-HH-MM-SS.ffffff, got {cell.strip()!r}"
+        ) from None
 
 
 def read_labview_txt(path: str | Path, tool: str) -> ToolTrack:
@@ -201,16 +236,20 @@ def read_labview_txt(path: str | Path, tool: str) -> ToolTrack:
     for r, text in enumerate(lines[:2], start=1):
         m = _LABVIEW_TOOL.match(text.strip())
         if not m:
-            raise NdiFormatError(f"{p}: row {r}: expected 'Tool {r} :<rom file>', got "
-                                 f"{text.strip()!r:.60}")
+            raise NdiFormatError(
+                f"{p}: row {r}: expected 'Tool {r} :<rom file>', got {text.strip()!r:.60}"
+            )
         roms[int(m.group(1))] = m.group(2).strip()
     if len(lines) < 6 or not lines[4].startswith("Measurement Completed") or lines[5].strip():
-        raise NdiFormatError(f"{p}: rows 1-6: expected the 6-line LabVIEW header ending with "
-                             "'Measurement Completed …' and a blank line")
+        raise NdiFormatError(
+            f"{p}: rows 1-6: expected the 6-line LabVIEW header ending with "
+            "'Measurement Completed …' and a blank line"
+        )
     hits = [k for k, rom in roms.items() if tool == str(k) or tool in rom]
     if len(hits) != 1:
-        raise NdiFormatError(f"{p}: rows 1-2: expected exactly one tool matching {tool!r}, "
-                             f"got {roms}")
+        raise NdiFormatError(
+            f"{p}: rows 1-2: expected exactly one tool matching {tool!r}, got {roms}"
+        )
     k = hits[0]
     data = [(r, t) for r, t in enumerate(lines[6:], start=7) if t.strip()]
     n = len(data)
@@ -223,17 +262,24 @@ def read_labview_txt(path: str | Path, tool: str) -> ToolTrack:
         cells = [c.strip() for c in text.split(",")]
         m = re.fullmatch(r"Frame\s+(\d+)", cells[0])
         if not m or len(cells) < 3:
-            raise NdiFormatError(f"{p}: row {r} column 1: expected 'Frame <n>, <timestamp>, …', "
-                                 f"got {text.strip()!r:.60}")
+            raise NdiFormatError(
+                f"{p}: row {r} column 1: expected 'Frame <n>, <timestamp>, …', "
+                f"got {text.strip()!r:.60}"
+            )
         frame[i] = int(m.group(1))
         time[i] = _labview_time(p, r, cells[1])
         if len(cells) == 3 and cells[2] == _LABVIEW_BOTH:
             continue
-        if len(cells) != 18 or not re.fullmatch(r"Tool\s+1", cells[2]) \
-                or not re.fullmatch(r"Tool\s+2", cells[10]):
-            raise NdiFormatError(f"{p}: row {r}: expected 18 fields 'Frame, ts, Tool 1, 7 "
-                                 f"values, Tool 2, 7 values' or '{_LABVIEW_BOTH}', got "
-                                 f"{len(cells)} fields")
+        if (
+            len(cells) != 18
+            or not re.fullmatch(r"Tool\s+1", cells[2])
+            or not re.fullmatch(r"Tool\s+2", cells[10])
+        ):
+            raise NdiFormatError(
+                f"{p}: row {r}: expected 18 fields 'Frame, ts, Tool 1, 7 "
+                f"values, Tool 2, 7 values' or '{_LABVIEW_BOTH}', got "
+                f"{len(cells)} fields"
+            )
         first = 3 if k == 1 else 11
         vals[i] = [_float(p, r, str(first + j + 1), cells[first + j]) for j in range(7)]
         # an unseen tool is written as all zeros

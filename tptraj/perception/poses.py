@@ -79,8 +79,9 @@ def _rms(residuals: FloatArray) -> FloatArray:
     return np.where(n > 0, np.sqrt(total.sum(axis=-1) / np.maximum(n, 1)), np.nan)
 
 
-def fit_frames(template: FloatArray, observed: FloatArray, mask: np.ndarray,
-               frames: np.ndarray, cfg: FitConfig) -> FrameFits:
+def fit_frames(
+    template: FloatArray, observed: FloatArray, mask: np.ndarray, frames: np.ndarray, cfg: FitConfig
+) -> FrameFits:
     """Fit template (M, 3) to observed (F, M, 3) with visibility mask (F, M) frame by frame."""
     n_f, n_m = mask.shape
     q, t, res, ok = rigid_fit_batch(template, observed, mask, cfg.min_ratio)
@@ -105,8 +106,9 @@ def fit_frames(template: FloatArray, observed: FloatArray, mask: np.ndarray,
         res[rows] = lres[sel]
         dropped[rows] = j[hit]
     n_used = n_vis - (dropped >= 0)
-    worst = np.where(ok, np.max(np.where(np.isnan(res), -np.inf, res), axis=1, initial=-np.inf),
-                     np.nan)
+    worst = np.where(
+        ok, np.max(np.where(np.isnan(res), -np.inf, res), axis=1, initial=-np.inf), np.nan
+    )
     reason = np.full(n_f, "", dtype=object)
     reason[n_vis < 3] = "too_few_markers"
     reason[(n_vis >= 3) & ~ok] = "degenerate"
@@ -115,8 +117,9 @@ def fit_frames(template: FloatArray, observed: FloatArray, mask: np.ndarray,
     return FrameFits(frames, q, t, rms, worst, n_used, ok & ~high, reason, dropped)
 
 
-def fill_gaps(p: FloatArray, q: FloatArray, valid: np.ndarray, max_gap: int,
-              position: str = "cubic") -> tuple[FloatArray, FloatArray, list[dict[str, int]]]:
+def fill_gaps(
+    p: FloatArray, q: FloatArray, valid: np.ndarray, max_gap: int, position: str = "cubic"
+) -> tuple[FloatArray, FloatArray, list[dict[str, int]]]:
     """Poses (N, 3), (N, 4) with every invalid row filled, and the gaps longer than `max_gap`
     rows as {'start', 'length'}.
 
@@ -146,13 +149,17 @@ def fill_gaps(p: FloatArray, q: FloatArray, valid: np.ndarray, max_gap: int,
     q_out = quat_continuous(quat_slerp(qv[prv], qv[nxt], frac))
     edges = np.diff(np.concatenate([[0], (~valid).astype(np.int8), [0]]))
     starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
-    long = [{"start": int(s), "length": int(e - s)} for s, e in zip(starts, ends, strict=True)
-            if e - s > max_gap]
+    long = [
+        {"start": int(s), "length": int(e - s)}
+        for s, e in zip(starts, ends, strict=True)
+        if e - s > max_gap
+    ]
     return p_out, q_out, long
 
 
-def tip_pose(p_tool: FloatArray, q_tool: FloatArray,
-             T_tool_tip: FloatArray) -> tuple[FloatArray, FloatArray]:
+def tip_pose(
+    p_tool: FloatArray, q_tool: FloatArray, T_tool_tip: FloatArray
+) -> tuple[FloatArray, FloatArray]:
     """Tip = tool pose · T_tool_tip. p_tool (N, 3), q_tool (N, 4) -> (N, 3), (N, 4)."""
     p_tt, q_tt = matrix_to_pose(T_tool_tip)
     p = p_tool + quat_rotate(q_tool, np.broadcast_to(p_tt, p_tool.shape))
@@ -191,8 +198,14 @@ def rejection_counts(fits: FrameFits) -> dict[str, int]:
     return {r: int(np.sum(fits.reason == r)) for r in REJECTION_REASONS}
 
 
-def initial_pose(fits: FrameFits, T_world_cam: FloatArray, tip_world: FloatArray,
-                 reach_mm: float, min_frames: int, outlier_mad: float) -> ObjectPose | None:
+def initial_pose(
+    fits: FrameFits,
+    T_world_cam: FloatArray,
+    tip_world: FloatArray,
+    reach_mm: float,
+    min_frames: int,
+    outlier_mad: float,
+) -> ObjectPose | None:
     """The object's initial world pose from per-frame fits (see the module's rule).
 
     tip_world: (N, 3) gripper tip per tracker row (row k ↔ frame k). None when no frame fits.
@@ -200,16 +213,20 @@ def initial_pose(fits: FrameFits, T_world_cam: FloatArray, tip_world: FloatArray
     T = T_world_cam @ pose_to_matrix(fits.t, fits.q)
     pw, qw = matrix_to_pose(T)
     reasons = rejection_counts(fits)
-    report: dict[str, Any] = {"frames_total": len(fits.frames), "frames_fitted": int(fits.ok.sum()),
-                              "rejections": reasons,
-                              "loo_markers_dropped": int((fits.dropped_marker >= 0).sum())}
+    report: dict[str, Any] = {
+        "frames_total": len(fits.frames),
+        "frames_fitted": int(fits.ok.sum()),
+        "rejections": reasons,
+        "loo_markers_dropped": int((fits.dropped_marker >= 0).sum()),
+    }
     good = np.flatnonzero(fits.ok)
     if len(good) == 0:
         return None
     in_track = fits.frames[good] < len(tip_world)
     dist = np.full(len(good), np.inf)
-    dist[in_track] = np.linalg.norm(tip_world[fits.frames[good][in_track]] - pw[good][in_track],
-                                    axis=1)
+    dist[in_track] = np.linalg.norm(
+        tip_world[fits.frames[good][in_track]] - pw[good][in_track], axis=1
+    )
     near = np.flatnonzero(dist < reach_mm)
     reach_frame = int(fits.frames[good][near[0]]) if len(near) else None
     before = good if reach_frame is None else good[fits.frames[good] < reach_frame]
@@ -220,27 +237,34 @@ def initial_pose(fits: FrameFits, T_world_cam: FloatArray, tip_world: FloatArray
     keep = robust_keep(pw[before], qw[before], outlier_mad)
     used = before[keep]
     report["rejections"]["pose_outlier"] = int((~keep).sum())
-    report.update({
-        "frames_used": len(used),
-        "first_frame": int(fits.frames[used[0]]), "last_frame": int(fits.frames[used[-1]]),
-        "rms_mm_median": float(np.median(fits.rms[used])),
-        "worst_marker_mm_median": float(np.median(fits.worst[used])),
-        "position_spread_mm": float(np.median(np.linalg.norm(pw[used] - np.median(pw[used], 0),
-                                                             axis=1))),
-    })
+    report.update(
+        {
+            "frames_used": len(used),
+            "first_frame": int(fits.frames[used[0]]),
+            "last_frame": int(fits.frames[used[-1]]),
+            "rms_mm_median": float(np.median(fits.rms[used])),
+            "worst_marker_mm_median": float(np.median(fits.worst[used])),
+            "position_spread_mm": float(
+                np.median(np.linalg.norm(pw[used] - np.median(pw[used], 0), axis=1))
+            ),
+        }
+    )
     return ObjectPose(np.median(pw[used], axis=0), quat_mean(qw[used]), report)
 
 
-def observed_markers(markers: pd.DataFrame, individual: str, names: list[str],
-                     n_frames: int) -> tuple[FloatArray, np.ndarray]:
+def observed_markers(
+    markers: pd.DataFrame, individual: str, names: list[str], n_frames: int
+) -> tuple[FloatArray, np.ndarray]:
     """(n_frames, M, 3) camera-frame marker positions of one instance and the (n_frames, M)
     visibility mask, from a MarkerRow table of one demo. Bodyparts not in `names` raise."""
     sub = markers[markers["individual"] == individual]
     col = pd.Categorical(sub["bodypart"], categories=names).codes.astype(np.int64)
     if (col < 0).any():
         bad = sub["bodypart"].iloc[int(np.flatnonzero(col < 0)[0])]
-        raise ValueError(f"markers: individual {individual!r}: bodypart {bad!r} is not a "
-                         f"marker of its template (expected one of {names})")
+        raise ValueError(
+            f"markers: individual {individual!r}: bodypart {bad!r} is not a "
+            f"marker of its template (expected one of {names})"
+        )
     frame = sub["frame"].to_numpy(dtype=np.int64)
     obs = np.full((n_frames, len(names), 3), np.nan)
     mask = np.zeros((n_frames, len(names)), bool)
@@ -248,4 +272,3 @@ def observed_markers(markers: pd.DataFrame, individual: str, names: list[str],
     obs[frame[inside], col[inside]] = sub[["x", "y", "z"]].to_numpy()[inside]
     mask[frame[inside], col[inside]] = True
     return obs, mask
-

@@ -15,8 +15,9 @@ QUAT = ["qx", "qy", "qz", "qw"]
 CLEAN_STATES = ("visible",)
 
 
-def depth_sigma_mm(z_mm: np.ndarray, focal_px: float, baseline_mm: float,
-                   pixel_sigma_px: float) -> np.ndarray:
+def depth_sigma_mm(
+    z_mm: np.ndarray, focal_px: float, baseline_mm: float, pixel_sigma_px: float
+) -> np.ndarray:
     """Stereo depth noise σ_Z = Z² σ_d / (f B), σ_d = √2 σ_px (formats.md §7)."""
     return z_mm**2 * np.sqrt(2.0) * pixel_sigma_px / (focal_px * baseline_mm)
 
@@ -40,30 +41,49 @@ def marker_errors(markers: pd.DataFrame, truth: pd.DataFrame) -> pd.DataFrame:
 def object_errors(scenes: pd.DataFrame, truth: pd.DataFrame, up_axis: str) -> pd.DataFrame:
     """Initial poses vs truth/objects.parquet: position error (mm), rotation angle and yaw
     about the up axis (deg)."""
-    j = scenes.merge(truth, on=["demo_id", "individual"], suffixes=("", "_t"),
-                     validate="one_to_one")
+    j = scenes.merge(
+        truth, on=["demo_id", "individual"], suffixes=("", "_t"), validate="one_to_one"
+    )
     q, qt = j[QUAT].to_numpy(), j[[f"{c}_t" for c in QUAT]].to_numpy()
     up = axis_vector(up_axis)
     dyaw = (yaw_about(q, up) - yaw_about(qt, up) + np.pi) % (2 * np.pi) - np.pi
-    return pd.DataFrame({
-        "demo_id": j["demo_id"], "individual": j["individual"],
-        "object_type": j["object_type"],
-        "pos_mm": np.linalg.norm(j[XYZ].to_numpy() - j[[f"{c}_t" for c in XYZ]].to_numpy(), axis=1),
-        "angle_deg": np.degrees(quat_angle(q, qt)), "yaw_deg": np.degrees(np.abs(dyaw)),
-    })
+    return pd.DataFrame(
+        {
+            "demo_id": j["demo_id"],
+            "individual": j["individual"],
+            "object_type": j["object_type"],
+            "pos_mm": np.linalg.norm(
+                j[XYZ].to_numpy() - j[[f"{c}_t" for c in XYZ]].to_numpy(), axis=1
+            ),
+            "angle_deg": np.degrees(quat_angle(q, qt)),
+            "yaw_deg": np.degrees(np.abs(dyaw)),
+        }
+    )
 
 
 def gripper_errors(trajectories: pd.DataFrame, truth: pd.DataFrame) -> pd.DataFrame:
     """Tip positions vs truth/trajectories.parquet per (demo_id, step): err_mm."""
-    j = trajectories.merge(truth, on=["demo_id", "step"], suffixes=("", "_t"),
-                           validate="one_to_one")
-    return pd.DataFrame({"demo_id": j["demo_id"], "step": j["step"],
-                         "err_mm": np.linalg.norm(j[XYZ].to_numpy()
-                                                  - j[[f"{c}_t" for c in XYZ]].to_numpy(), axis=1)})
+    j = trajectories.merge(
+        truth, on=["demo_id", "step"], suffixes=("", "_t"), validate="one_to_one"
+    )
+    return pd.DataFrame(
+        {
+            "demo_id": j["demo_id"],
+            "step": j["step"],
+            "err_mm": np.linalg.norm(
+                j[XYZ].to_numpy() - j[[f"{c}_t" for c in XYZ]].to_numpy(), axis=1
+            ),
+        }
+    )
 
 
-def summary(markers: pd.DataFrame, objects: pd.DataFrame, gripper: pd.DataFrame,
-            faulty: set[str], depth_sigma: np.ndarray | None = None) -> dict[str, Any]:
+def summary(
+    markers: pd.DataFrame,
+    objects: pd.DataFrame,
+    gripper: pd.DataFrame,
+    faulty: set[str],
+    depth_sigma: np.ndarray | None = None,
+) -> dict[str, Any]:
     """Medians and 95th percentiles of the three error tables (gripper: clean demos only)."""
     clean = np.ones(len(markers), bool)
     for col in ("state_left", "state_right"):

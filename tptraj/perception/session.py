@@ -72,13 +72,20 @@ def read_session(raw: str | Path) -> Session:
     for d in demos:
         for inst, otype in d.individuals.items():
             if otype not in templates:
-                raise CalibrationError(f"{r / 'demos.csv'}: demo {d.demo_id!r}: individual "
-                                       f"{inst!r} has type {otype!r}, expected one of the "
-                                       f"templates {sorted(templates)}")
+                raise CalibrationError(
+                    f"{r / 'demos.csv'}: demo {d.demo_id!r}: individual "
+                    f"{inst!r} has type {otype!r}, expected one of the "
+                    f"templates {sorted(templates)}"
+                )
     tool, T_tool_tip = read_gripper_tool(s / "gripper_tool.json")
-    return Session(read_calibration(s / "calibration.json"),
-                   read_camera_to_world(s / "camera_to_world.json"), templates, tool,
-                   T_tool_tip, demos)
+    return Session(
+        read_calibration(s / "calibration.json"),
+        read_camera_to_world(s / "camera_to_world.json"),
+        templates,
+        tool,
+        T_tool_tip,
+        demos,
+    )
 
 
 @dataclass(frozen=True)
@@ -88,8 +95,9 @@ class StereoPair:
     frames_truncated: int
 
 
-def read_stereo_pair(raw: str | Path, demo: DemoEntry, calib: StereoCalibration,
-                     params: TriangulateParams) -> StereoPair:
+def read_stereo_pair(
+    raw: str | Path, demo: DemoEntry, calib: StereoCalibration, params: TriangulateParams
+) -> StereoPair:
     """Both DLC files of a demo, checked against each other, the image size and demos.csv."""
     d = Path(raw) / demo.demo_id
     size = (calib.image_width, calib.image_height)
@@ -99,18 +107,22 @@ def read_stereo_pair(raw: str | Path, demo: DemoEntry, calib: StereoCalibration,
     present = {k[0] for k in left.keys}
     for inst in demo.individuals:
         if inst not in present:
-            raise DlcFormatError(f"{left.path}: individual {inst!r} of demos.csv (demo "
-                                 f"{demo.demo_id!r}) is not in the DLC file (individuals "
-                                 f"{sorted(present)})")
+            raise DlcFormatError(
+                f"{left.path}: individual {inst!r} of demos.csv (demo "
+                f"{demo.demo_id!r}) is not in the DLC file (individuals "
+                f"{sorted(present)})"
+            )
     return StereoPair(left, right, dropped)
 
 
-def triangulate_demos(pairs: dict[str, StereoPair], calib: StereoCalibration,
-                      params: TriangulateParams) -> tuple[pd.DataFrame, dict[str, Any]]:
+def triangulate_demos(
+    pairs: dict[str, StereoPair], calib: StereoCalibration, params: TriangulateParams
+) -> tuple[pd.DataFrame, dict[str, Any]]:
     """MarkerRow table of every demo and the report (per demo: points by status reason, DLC
     entries normalised to missing per view, frames dropped by truncation)."""
-    checks = TriangulationChecks(params.max_epipolar_px, params.max_reproj_px,
-                                 params.min_depth_mm, params.max_depth_mm)
+    checks = TriangulationChecks(
+        params.max_epipolar_px, params.max_reproj_px, params.min_depth_mm, params.max_depth_mm
+    )
     tables, per_demo = [], {}
     totals: dict[str, int] = {}
     for demo_id, pair in pairs.items():
@@ -119,11 +131,13 @@ def triangulate_demos(pairs: dict[str, StereoPair], calib: StereoCalibration,
         counts = tri.counts()
         ok = tri.status == 0
         per_demo[demo_id] = {
-            "frames": len(pair.left.frames), "frames_truncated": pair.frames_truncated,
+            "frames": len(pair.left.frames),
+            "frames_truncated": pair.frames_truncated,
             "points": counts,
             "points_by_individual": {
                 ind: tri.counts(np.array([k[0] == ind for k in pair.left.keys]))
-                for ind in dict.fromkeys(k[0] for k in pair.left.keys)},
+                for ind in dict.fromkeys(k[0] for k in pair.left.keys)
+            },
             "normalised_missing": {"left": pair.left.normalised, "right": pair.right.normalised},
             "reproj_px_median": float(np.median(tri.reproj_px[ok])) if ok.any() else None,
         }
@@ -140,23 +154,28 @@ def read_demo_tracker(raw: str | Path, demo: DemoEntry, tool: str) -> ToolTrack:
     if not path.exists():
         logs = sorted(d.glob("*.txt"))
         if len(logs) != 1:
-            raise FileNotFoundError(f"{d}: expected gripper.csv or one LabVIEW .txt log, found "
-                                    f"{[p.name for p in logs]}")
+            raise FileNotFoundError(
+                f"{d}: expected gripper.csv or one LabVIEW .txt log, found {[p.name for p in logs]}"
+            )
         path = logs[0]
     return read_tracker(path, tool)
 
 
-def fit_demos(markers: pd.DataFrame, tracks: dict[str, ToolTrack], session: Session,
-              params: FitPosesParams) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame,
-                                               dict[str, Any]]:
+def fit_demos(
+    markers: pd.DataFrame, tracks: dict[str, ToolTrack], session: Session, params: FitPosesParams
+) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame, dict[str, Any]]:
     """(scenes, trajectories, index, report) for every demo of the session.
 
     A demo without a valid tracker row, or with an object that has no accepted fit, is
     dropped (listed in report['dropped']); a demo with a tracker gap longer than
     max_gap_frames is kept and listed in report['flagged'] for the filter stage.
     """
-    cfg = FitConfig(params.min_collinearity_ratio, params.loo_rms_drop, params.loo_min_rms_mm,
-                    params.max_fit_rms_mm)
+    cfg = FitConfig(
+        params.min_collinearity_ratio,
+        params.loo_rms_drop,
+        params.loo_min_rms_mm,
+        params.max_fit_rms_mm,
+    )
     scenes, trajs, index = [], [], []
     per_demo: dict[str, Any] = {}
     flagged, dropped = [], []
@@ -167,23 +186,37 @@ def fit_demos(markers: pd.DataFrame, tracks: dict[str, ToolTrack], session: Sess
         rep: dict[str, Any] = {"objects": {}}
         per_demo[did] = rep
         n = len(track.valid)
-        rep["gripper"] = {"rows": n, "valid_rows": int(track.valid.sum()),
-                          "high_error_rows": track.n_high_error}
+        rep["gripper"] = {
+            "rows": n,
+            "valid_rows": int(track.valid.sum()),
+            "high_error_rows": track.n_high_error,
+        }
         if not track.valid.any():
             dropped.append({"demo_id": did, "reason": "no_valid_tracker_row"})
             continue
         p_tip, q_tip = tip_pose(np.nan_to_num(track.p), track.q, session.T_tool_tip)
-        p_tip, q_tip, long_gaps = fill_gaps(p_tip, q_tip, track.valid, params.max_gap_frames,
-                                            params.gap_position)
+        p_tip, q_tip, long_gaps = fill_gaps(
+            p_tip, q_tip, track.valid, params.max_gap_frames, params.gap_position
+        )
         gaps = _gap_lengths(track.valid)
-        rep["gripper"].update({"gaps": len(gaps), "gap_rows": int(sum(gaps)),
-                               "longest_gap": int(max(gaps, default=0)),
-                               "long_gaps": long_gaps})
+        rep["gripper"].update(
+            {
+                "gaps": len(gaps),
+                "gap_rows": int(sum(gaps)),
+                "longest_gap": int(max(gaps, default=0)),
+                "long_gaps": long_gaps,
+            }
+        )
         if long_gaps:
-            flagged.append({"demo_id": did, "reason": "tracker_gap",
-                            "detail": f"{len(long_gaps)} gap(s) longer than "
-                                      f"{params.max_gap_frames} frames, longest "
-                                      f"{max(g['length'] for g in long_gaps)}"})
+            flagged.append(
+                {
+                    "demo_id": did,
+                    "reason": "tracker_gap",
+                    "detail": f"{len(long_gaps)} gap(s) longer than "
+                    f"{params.max_gap_frames} frames, longest "
+                    f"{max(g['length'] for g in long_gaps)}",
+                }
+            )
         mk = by_demo.get(did, markers.iloc[:0])
         rep["unused_individuals"] = sorted(set(mk["individual"].unique()) - set(demo.individuals))
         rows, missing = [], []
@@ -192,33 +225,76 @@ def fit_demos(markers: pd.DataFrame, tracks: dict[str, ToolTrack], session: Sess
             template = np.stack([session.templates[otype][m] for m in names])
             obs, mask = observed_markers(mk, inst, names, n)
             fits = fit_frames(template, obs, mask, np.arange(n), cfg)
-            pose = initial_pose(fits, session.T_world_cam, p_tip, params.reach_mm,
-                                params.min_frames, params.outlier_mad)
+            pose = initial_pose(
+                fits,
+                session.T_world_cam,
+                p_tip,
+                params.reach_mm,
+                params.min_frames,
+                params.outlier_mad,
+            )
             if pose is None:
                 missing.append(inst)
-                rep["objects"][inst] = {"frames_total": n, "frames_fitted": 0,
-                                        "rejections": rejection_counts(fits)}
+                rep["objects"][inst] = {
+                    "frames_total": n,
+                    "frames_fitted": 0,
+                    "rejections": rejection_counts(fits),
+                }
                 continue
             rep["objects"][inst] = pose.report
             seen = mask[fits.ok].any(axis=0)
-            rows.append({"demo_id": did, "individual": inst, "object_type": otype,
-                         **dict(zip("xyz", pose.p.tolist(), strict=True)),
-                         **dict(zip(("qx", "qy", "qz", "qw"), pose.q.tolist(), strict=True)),
-                         "has_orientation": True, "fit_rms_mm": pose.report["rms_mm_median"],
-                         "n_markers": int(seen.sum()), "n_frames": pose.report["frames_used"]})
+            rows.append(
+                {
+                    "demo_id": did,
+                    "individual": inst,
+                    "object_type": otype,
+                    **dict(zip("xyz", pose.p.tolist(), strict=True)),
+                    **dict(zip(("qx", "qy", "qz", "qw"), pose.q.tolist(), strict=True)),
+                    "has_orientation": True,
+                    "fit_rms_mm": pose.report["rms_mm_median"],
+                    "n_markers": int(seen.sum()),
+                    "n_frames": pose.report["frames_used"],
+                }
+            )
         if missing:
-            dropped.append({"demo_id": did, "reason": "no_object_pose",
-                            "detail": f"no accepted fit for {missing}"})
+            dropped.append(
+                {
+                    "demo_id": did,
+                    "reason": "no_object_pose",
+                    "detail": f"no accepted fit for {missing}",
+                }
+            )
             flagged[:] = [f for f in flagged if f["demo_id"] != did]
             continue
         scenes.extend(rows)
         steps = np.arange(n)
-        trajs.append(pd.DataFrame({
-            "demo_id": np.full(n, did, dtype=object), "step": steps,
-            "t": steps / params.rate_hz, "x": p_tip[:, 0], "y": p_tip[:, 1], "z": p_tip[:, 2],
-            "qx": q_tip[:, 0], "qy": q_tip[:, 1], "qz": q_tip[:, 2], "qw": q_tip[:, 3]}))
-        index.append({"demo_id": did, "task": demo.task, "n_steps": n, "split": "unassigned",
-                      "source": session.source, "source_demo": did, "has_orientation": True})
+        trajs.append(
+            pd.DataFrame(
+                {
+                    "demo_id": np.full(n, did, dtype=object),
+                    "step": steps,
+                    "t": steps / params.rate_hz,
+                    "x": p_tip[:, 0],
+                    "y": p_tip[:, 1],
+                    "z": p_tip[:, 2],
+                    "qx": q_tip[:, 0],
+                    "qy": q_tip[:, 1],
+                    "qz": q_tip[:, 2],
+                    "qw": q_tip[:, 3],
+                }
+            )
+        )
+        index.append(
+            {
+                "demo_id": did,
+                "task": demo.task,
+                "n_steps": n,
+                "split": "unassigned",
+                "source": session.source,
+                "source_demo": did,
+                "has_orientation": True,
+            }
+        )
     grip = [r["gripper"] for r in per_demo.values()]
     rows_total = sum(g["rows"] for g in grip)
     gap_summary = {
@@ -228,11 +304,21 @@ def fit_demos(markers: pd.DataFrame, tracks: dict[str, ToolTrack], session: Sess
         "demos_with_gaps": float(sum(g.get("gaps", 0) > 0 for g in grip)),
         "longest_gap": float(max((g.get("longest_gap", 0) for g in grip), default=0)),
     }
-    report = {"demos": per_demo, "flagged": flagged, "dropped": dropped,
-              "n_demos": len(session.demos), "n_written": len(index),
-              "gripper_gaps": gap_summary, "params": params.model_dump()}
-    return (pd.DataFrame(scenes), pd.concat(trajs, ignore_index=True) if trajs else
-            pd.DataFrame(), pd.DataFrame(index), report)
+    report = {
+        "demos": per_demo,
+        "flagged": flagged,
+        "dropped": dropped,
+        "n_demos": len(session.demos),
+        "n_written": len(index),
+        "gripper_gaps": gap_summary,
+        "params": params.model_dump(),
+    }
+    return (
+        pd.DataFrame(scenes),
+        pd.concat(trajs, ignore_index=True) if trajs else pd.DataFrame(),
+        pd.DataFrame(index),
+        report,
+    )
 
 
 def _gap_lengths(valid: np.ndarray) -> list[int]:

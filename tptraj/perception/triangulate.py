@@ -23,8 +23,16 @@ from tptraj.perception.dlc import DlcTable
 
 # status codes per (frame, keypoint); index into REASONS
 OK, MISSING_LEFT, MISSING_RIGHT, MISSING_BOTH, EPIPOLAR, CHEIRALITY, DEPTH, REPROJ = range(8)
-REASONS = ("ok", "missing_left", "missing_right", "missing_both", "epipolar", "cheirality",
-           "depth_range", "reprojection")
+REASONS = (
+    "ok",
+    "missing_left",
+    "missing_right",
+    "missing_both",
+    "epipolar",
+    "cheirality",
+    "depth_range",
+    "reprojection",
+)
 
 
 @dataclass(frozen=True)
@@ -69,8 +77,9 @@ def _skew(v: FloatArray) -> FloatArray:
     return np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
 
 
-def _project(points: FloatArray, rvec: FloatArray, tvec: FloatArray, K: FloatArray,
-             D: FloatArray) -> FloatArray:
+def _project(
+    points: FloatArray, rvec: FloatArray, tvec: FloatArray, K: FloatArray, D: FloatArray
+) -> FloatArray:
     """Pixels (N, 2) of points (N, 3) through a distorted pinhole camera."""
     if len(points) == 0:
         return np.zeros((0, 2))
@@ -78,8 +87,9 @@ def _project(points: FloatArray, rvec: FloatArray, tvec: FloatArray, K: FloatArr
     return np.asarray(px, dtype=np.float64).reshape(-1, 2)
 
 
-def triangulate_views(calib: StereoCalibration, left: DlcTable, right: DlcTable,
-                      checks: TriangulationChecks) -> Triangulated:
+def triangulate_views(
+    calib: StereoCalibration, left: DlcTable, right: DlcTable, checks: TriangulationChecks
+) -> Triangulated:
     """Triangulate two tables already aligned by `check_stereo_pair` (same frames and keys)."""
     xl, xr = left.xy, right.xy  # (F, K, C, 2)
     n_f, n_k = xl.shape[:2]
@@ -118,8 +128,9 @@ def triangulate_views(calib: StereoCalibration, left: DlcTable, right: DlcTable,
     if todo.any():
         P1 = np.hstack([np.eye(3), np.zeros((3, 1))])
         P2 = np.hstack([calib.R, calib.T[:, None]])
-        hom = cv2.triangulatePoints(P1, P2, np.ascontiguousarray(pl[todo].T),
-                                    np.ascontiguousarray(pr[todo].T))
+        hom = cv2.triangulatePoints(
+            P1, P2, np.ascontiguousarray(pl[todo].T), np.ascontiguousarray(pr[todo].T)
+        )
         X = (hom[:3] / hom[3]).T  # (N, 3) left camera frame
         z_l = X[:, 2]
         z_r = (X @ calib.R.T + calib.T)[:, 2]
@@ -129,10 +140,14 @@ def triangulate_views(calib: StereoCalibration, left: DlcTable, right: DlcTable,
         front = code == OK
         rvec_r = np.asarray(cv2.Rodrigues(calib.R)[0], dtype=np.float64)
         err = np.full(len(X), np.nan)
-        e_l = np.linalg.norm(_project(X[front], np.zeros(3), np.zeros(3), calib.K1, calib.D1)
-                             - raw_l[todo][front], axis=1)
-        e_r = np.linalg.norm(_project(X[front], rvec_r.ravel(), calib.T, calib.K2, calib.D2)
-                             - raw_r[todo][front], axis=1)
+        e_l = np.linalg.norm(
+            _project(X[front], np.zeros(3), np.zeros(3), calib.K1, calib.D1) - raw_l[todo][front],
+            axis=1,
+        )
+        e_r = np.linalg.norm(
+            _project(X[front], rvec_r.ravel(), calib.T, calib.K2, calib.D2) - raw_r[todo][front],
+            axis=1,
+        )
         err[front] = np.maximum(e_l, e_r)
         code[front & (err > checks.max_reproj_px)] = REPROJ
         status[todo] = code
@@ -140,25 +155,27 @@ def triangulate_views(calib: StereoCalibration, left: DlcTable, right: DlcTable,
         idx = np.argwhere(todo)[good]
         pts[idx[:, 0], idx[:, 1]] = X[good]
         reproj[idx[:, 0], idx[:, 1]] = err[good]
-    return Triangulated(pts, reproj, np.where(np.isfinite(epi_best), epi_best, np.nan), lik,
-                        status)
+    return Triangulated(pts, reproj, np.where(np.isfinite(epi_best), epi_best, np.nan), lik, status)
 
 
-def markers_frame(demo_id: str, frames: np.ndarray, keys: list[tuple[str, str]],
-                  tri: Triangulated) -> pd.DataFrame:
+def markers_frame(
+    demo_id: str, frames: np.ndarray, keys: list[tuple[str, str]], tri: Triangulated
+) -> pd.DataFrame:
     """MarkerRow table of the accepted points, ordered by frame then file key order."""
     f_idx, k_idx = np.nonzero(tri.status == OK)
     inds = np.array([k[0] for k in keys], dtype=object)
     parts = np.array([k[1] for k in keys], dtype=object)
-    return pd.DataFrame({
-        "demo_id": np.full(len(f_idx), demo_id, dtype=object),
-        "frame": frames[f_idx].astype(np.int64),
-        "individual": inds[k_idx],
-        "bodypart": parts[k_idx],
-        "x": tri.points[f_idx, k_idx, 0],
-        "y": tri.points[f_idx, k_idx, 1],
-        "z": tri.points[f_idx, k_idx, 2],
-        "reproj_px": tri.reproj_px[f_idx, k_idx],
-        "epipolar_px": tri.epipolar_px[f_idx, k_idx],
-        "likelihood": tri.likelihood[f_idx, k_idx],
-    })
+    return pd.DataFrame(
+        {
+            "demo_id": np.full(len(f_idx), demo_id, dtype=object),
+            "frame": frames[f_idx].astype(np.int64),
+            "individual": inds[k_idx],
+            "bodypart": parts[k_idx],
+            "x": tri.points[f_idx, k_idx, 0],
+            "y": tri.points[f_idx, k_idx, 1],
+            "z": tri.points[f_idx, k_idx, 2],
+            "reproj_px": tri.reproj_px[f_idx, k_idx],
+            "epipolar_px": tri.epipolar_px[f_idx, k_idx],
+            "likelihood": tri.likelihood[f_idx, k_idx],
+        }
+    )

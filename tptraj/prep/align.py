@@ -41,8 +41,9 @@ from tptraj.prep.dtw import IntArray, admissible, dtw, duration_ratio
 IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
 
 
-def gripper_speed(positions: FloatArray, t: FloatArray, units: str = "mm_per_s",
-                  name: str = "gripper_speed") -> FloatArray:
+def gripper_speed(
+    positions: FloatArray, t: FloatArray, units: str = "mm_per_s", name: str = "gripper_speed"
+) -> FloatArray:
     """Speed (T,) of positions (T, 3) sampled at increasing times t (T,), T ≥ 2.
 
     units: "mm_per_s" = ‖dp/dt‖; "per_duration" = ‖dp/du‖ with u = (t − t_0) / duration,
@@ -52,15 +53,18 @@ def gripper_speed(positions: FloatArray, t: FloatArray, units: str = "mm_per_s",
         raise ValueError(f"{name}: need ≥ 2 steps, got {len(positions)}")
     if np.any(np.diff(t) <= 0):
         k = int(np.flatnonzero(np.diff(t) <= 0)[0]) + 1
-        raise ValueError(f"{name}: times must increase; step {k} has t = {t[k]!r} after "
-                         f"{t[k - 1]!r} (speed undefined; use align.method: none for data that "
-                         "is already phase-aligned)")
+        raise ValueError(
+            f"{name}: times must increase; step {k} has t = {t[k]!r} after "
+            f"{t[k - 1]!r} (speed undefined; use align.method: none for data that "
+            "is already phase-aligned)"
+        )
     v = np.linalg.norm(np.gradient(positions, t, axis=0), axis=1)
     if units == "per_duration":
         return v * float(t[-1] - t[0])
     if units != "mm_per_s":
-        raise ValueError(f"gripper_speed: units must be 'mm_per_s' or 'per_duration', "
-                         f"got {units!r}")
+        raise ValueError(
+            f"gripper_speed: units must be 'mm_per_s' or 'per_duration', got {units!r}"
+        )
     return v
 
 
@@ -85,8 +89,9 @@ def resample(poses: FloatArray, n: int) -> FloatArray:
     return out
 
 
-def warp_onto_reference(poses: FloatArray, ii: IntArray, jj: IntArray, n_ref: int,
-                        has_orientation: bool) -> FloatArray:
+def warp_onto_reference(
+    poses: FloatArray, ii: IntArray, jj: IntArray, n_ref: int, has_orientation: bool
+) -> FloatArray:
     """Demo poses (M, 7) mapped onto n_ref reference steps along the path (ii, jj) (K,):
     per reference step the mean position and normalised mean quaternion of its samples."""
     counts = np.bincount(ii, minlength=n_ref).astype(np.float64)
@@ -105,26 +110,46 @@ def warp_stats(ii: IntArray, jj: IntArray, n: int, m: int) -> dict[str, float]:
     j_mean = np.bincount(ii, weights=jj, minlength=n) / np.bincount(ii, minlength=n)
     linear = np.arange(n) * ((m - 1) / (n - 1) if n > 1 else 0.0)
     straight = (np.diff(ii) + np.diff(jj)) == 1
-    return {"max_dev_steps": float(np.max(np.abs(j_mean - linear))),
-            "mean_dev_steps": float(np.mean(np.abs(j_mean - linear))),
-            "frac_straight_moves": float(straight.mean()) if len(straight) else 0.0}
+    return {
+        "max_dev_steps": float(np.max(np.abs(j_mean - linear))),
+        "mean_dev_steps": float(np.mean(np.abs(j_mean - linear))),
+        "frac_straight_moves": float(straight.mean()) if len(straight) else 0.0,
+    }
 
 
-def _pass_through(rows: pd.DataFrame, groups: dict[Any, pd.DataFrame], ref_id: str, n_ref: int,
-                  aligned: list[pd.DataFrame],
-                  per_demo: list[dict[str, Any]]) -> None:
+def _pass_through(
+    rows: pd.DataFrame,
+    groups: dict[Any, pd.DataFrame],
+    ref_id: str,
+    n_ref: int,
+    aligned: list[pd.DataFrame],
+    per_demo: list[dict[str, Any]],
+) -> None:
     """`method: none`: every demo of the task must already have the reference's length."""
-    for demo_id, n_steps, split in zip(rows["demo_id"], rows["n_steps"], rows["split"],
-                                       strict=True):
+    for demo_id, n_steps, split in zip(
+        rows["demo_id"], rows["n_steps"], rows["split"], strict=True
+    ):
         if int(n_steps) != n_ref:
-            raise ValueError(f"align (method none): demo {demo_id!r} has {int(n_steps)} steps, "
-                             f"expected {n_ref} like the task's reference {ref_id!r}; "
-                             "without DTW every demo of a task must have the same length")
+            raise ValueError(
+                f"align (method none): demo {demo_id!r} has {int(n_steps)} steps, "
+                f"expected {n_ref} like the task's reference {ref_id!r}; "
+                "without DTW every demo of a task must have the same length"
+            )
         aligned.append(groups[demo_id].sort_values("step"))
-        per_demo.append({"demo_id": demo_id, "task": str(rows["task"].iloc[0]),
-                         "split": str(split), "n_steps_in": int(n_steps), "ratio": 1.0,
-                         "resampled": False, "cost_mean": 0.0, "max_dev_steps": 0.0,
-                         "mean_dev_steps": 0.0, "frac_straight_moves": 0.0})
+        per_demo.append(
+            {
+                "demo_id": demo_id,
+                "task": str(rows["task"].iloc[0]),
+                "split": str(split),
+                "n_steps_in": int(n_steps),
+                "ratio": 1.0,
+                "resampled": False,
+                "cost_mean": 0.0,
+                "max_dev_steps": 0.0,
+                "mean_dev_steps": 0.0,
+                "frac_straight_moves": 0.0,
+            }
+        )
 
 
 def align_demos(demos: DemoSet, params: AlignParams) -> tuple[DemoSet, dict[str, Any]]:
@@ -156,8 +181,12 @@ def align_demos(demos: DemoSet, params: AlignParams) -> tuple[DemoSet, dict[str,
             _pass_through(rows, groups, ref_id, n_ref, aligned, per_demo)
             tasks[task].update(n_aligned=len(rows), n_dropped=0)
             continue
-        ref_speed = gripper_speed(ref[["x", "y", "z"]].to_numpy(np.float64), ref_t,
-                                  params.speed, f"align: reference {ref_id!r}")
+        ref_speed = gripper_speed(
+            ref[["x", "y", "z"]].to_numpy(np.float64),
+            ref_t,
+            params.speed,
+            f"align: reference {ref_id!r}",
+        )
         for demo_id in rows["demo_id"]:
             traj = groups[demo_id].sort_values("step")
             poses = traj[POSE].to_numpy(np.float64)
@@ -167,11 +196,18 @@ def align_demos(demos: DemoSet, params: AlignParams) -> tuple[DemoSet, dict[str,
             resampled = False
             if not admissible(n_ref, m):
                 if params.on_ratio == "drop":
-                    dropped.append({"demo_id": demo_id, "task": task, "n_steps": m,
-                                    "reference": ref_id, "reference_n_steps": n_ref,
-                                    "ratio": ratio,
-                                    "reason": f"duration ratio {ratio:.3f} to the reference "
-                                              "> 2: no path with slopes in [½, 2]"})
+                    dropped.append(
+                        {
+                            "demo_id": demo_id,
+                            "task": task,
+                            "n_steps": m,
+                            "reference": ref_id,
+                            "reference_n_steps": n_ref,
+                            "ratio": ratio,
+                            "reason": f"duration ratio {ratio:.3f} to the reference "
+                            "> 2: no path with slopes in [½, 2]",
+                        }
+                    )
                     continue
                 poses = resample(poses, n_ref)
                 t = ref_t
@@ -185,11 +221,18 @@ def align_demos(demos: DemoSet, params: AlignParams) -> tuple[DemoSet, dict[str,
             frame.insert(0, "step", np.arange(n_ref, dtype=np.int64))
             frame.insert(0, "demo_id", demo_id)
             aligned.append(frame)
-            per_demo.append({"demo_id": demo_id, "task": task,
-                             "split": str(index.at[demo_id, "split"]), "n_steps_in": m,
-                             "ratio": ratio, "resampled": resampled,
-                             "cost_mean": cost / (n_ref + len(speed)),
-                             **warp_stats(ii, jj, n_ref, len(speed))})
+            per_demo.append(
+                {
+                    "demo_id": demo_id,
+                    "task": task,
+                    "split": str(index.at[demo_id, "split"]),
+                    "n_steps_in": m,
+                    "ratio": ratio,
+                    "resampled": resampled,
+                    "cost_mean": cost / (n_ref + len(speed)),
+                    **warp_stats(ii, jj, n_ref, len(speed)),
+                }
+            )
         tasks[task]["n_aligned"] = sum(1 for d in per_demo if d["task"] == task)
         tasks[task]["n_dropped"] = sum(1 for d in dropped if d["task"] == task)
     kept = [d["demo_id"] for d in per_demo]
@@ -197,16 +240,26 @@ def align_demos(demos: DemoSet, params: AlignParams) -> tuple[DemoSet, dict[str,
     new_index = out_set.index.copy()
     new_index["n_steps"] = new_index["task"].map({k: v["n_steps"] for k, v in tasks.items()})
     new_index["n_steps"] = new_index["n_steps"].astype(np.int64)
-    trajectories = (pd.concat(aligned, ignore_index=True) if aligned
-                    else demos.trajectories.iloc[:0].copy())
-    trajectories = trajectories.set_index("demo_id", drop=False).loc[
-        new_index["demo_id"]].reset_index(drop=True)
+    trajectories = (
+        pd.concat(aligned, ignore_index=True) if aligned else demos.trajectories.iloc[:0].copy()
+    )
+    trajectories = (
+        trajectories.set_index("demo_id", drop=False)
+        .loc[new_index["demo_id"]]
+        .reset_index(drop=True)
+    )
     result = replace(out_set, index=new_index, trajectories=trajectories)
-    report = {"n_input": len(demos), "n_aligned": len(kept), "n_dropped": len(dropped),
-              "method": params.method, "on_ratio": params.on_ratio,
-              "reference_from": params.reference_from,
-              "step_pattern": "Sakoe-Chiba symmetric P=1 (local slopes in [1/2, 2])",
-              "cost": f"|v_ref - v_demo| on gripper speed ({params.speed}); "
-                      "cost_mean = cost / (N + M)",
-              "tasks": tasks, "demos": per_demo, "dropped": dropped}
+    report = {
+        "n_input": len(demos),
+        "n_aligned": len(kept),
+        "n_dropped": len(dropped),
+        "method": params.method,
+        "on_ratio": params.on_ratio,
+        "reference_from": params.reference_from,
+        "step_pattern": "Sakoe-Chiba symmetric P=1 (local slopes in [1/2, 2])",
+        "cost": f"|v_ref - v_demo| on gripper speed ({params.speed}); cost_mean = cost / (N + M)",
+        "tasks": tasks,
+        "demos": per_demo,
+        "dropped": dropped,
+    }
     return result, report

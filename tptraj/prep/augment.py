@@ -33,21 +33,27 @@ QUAT = ["qx", "qy", "qz", "qw"]
 POSITION = ["x", "y", "z"]
 
 
-def rotate_about(points: FloatArray, quats: FloatArray | None, pivot: FloatArray,
-                 q_rot: FloatArray) -> tuple[FloatArray, FloatArray | None]:
+def rotate_about(
+    points: FloatArray, quats: FloatArray | None, pivot: FloatArray, q_rot: FloatArray
+) -> tuple[FloatArray, FloatArray | None]:
     """Rotate points (..., 3) and orientations (..., 4) by q_rot (..., 4) about `pivot`
     (..., 3), all broadcasting."""
     moved = quat_rotate(q_rot, points - pivot) + pivot
     return moved, None if quats is None else quat_multiply(q_rot, quats)
 
 
-def _copies(df: pd.DataFrame, ids: list[str], known: np.ndarray, pivots: FloatArray,
-            q_rot: FloatArray) -> pd.DataFrame:
+def _copies(
+    df: pd.DataFrame, ids: list[str], known: np.ndarray, pivots: FloatArray, q_rot: FloatArray
+) -> pd.DataFrame:
     """len(ids) rotated copies of a table `df` (R rows): pivots (C, 3), q_rot (C, 4); rows
     whose orientation is known (R,) get rotated quaternions, the others keep theirs."""
     c = len(ids)
-    pos, q = rotate_about(df[POSITION].to_numpy(np.float64)[None], df[QUAT].to_numpy(
-        np.float64)[None], pivots[:, None], q_rot[:, None])
+    pos, q = rotate_about(
+        df[POSITION].to_numpy(np.float64)[None],
+        df[QUAT].to_numpy(np.float64)[None],
+        pivots[:, None],
+        q_rot[:, None],
+    )
     assert q is not None
     q = np.where(known[None, :, None], q, df[QUAT].to_numpy(np.float64)[None])
     out = pd.concat([df] * c, ignore_index=True)
@@ -57,8 +63,9 @@ def _copies(df: pd.DataFrame, ids: list[str], known: np.ndarray, pivots: FloatAr
     return out
 
 
-def augment_demos(demos: DemoSet, params: AugmentParams, up_axis: str,
-                  rng: np.random.Generator) -> DemoSet:
+def augment_demos(
+    demos: DemoSet, params: AugmentParams, up_axis: str, rng: np.random.Generator
+) -> DemoSet:
     """The train split of `demos` plus `params.copies` rotated copies per train demo."""
     train = demos.split("train")
     if params.method == "none" or params.copies == 0:
@@ -75,16 +82,20 @@ def augment_demos(demos: DemoSet, params: AugmentParams, up_axis: str,
         demo_id = str(row["demo_id"])
         traj = trajs[demo_id].sort_values("step")
         scene = scenes[demo_id]
-        draws = [(int(rng.integers(0, len(traj))), float(rng.uniform(lo, hi)))
-                 for _ in range(params.copies)]
+        draws = [
+            (int(rng.integers(0, len(traj))), float(rng.uniform(lo, hi)))
+            for _ in range(params.copies)
+        ]
         steps = np.array([d[0] for d in draws])
         q_rot = quat_about_axis(up, np.array([d[1] for d in draws]))  # (C, 4)
         pivots = traj[POSITION].to_numpy(np.float64)[steps]  # (C, 3)
         ids = [f"{demo_id}~aug{k:0{width}d}" for k in range(params.copies)]
-        traj_parts.append(_copies(traj, ids, np.full(len(traj), bool(row["has_orientation"])),
-                                  pivots, q_rot))
-        scene_parts.append(_copies(scene, ids, scene["has_orientation"].to_numpy(bool),
-                                   pivots, q_rot))
+        traj_parts.append(
+            _copies(traj, ids, np.full(len(traj), bool(row["has_orientation"])), pivots, q_rot)
+        )
+        scene_parts.append(
+            _copies(scene, ids, scene["has_orientation"].to_numpy(bool), pivots, q_rot)
+        )
         copy_index = pd.DataFrame([row] * params.copies)
         copy_index["demo_id"] = ids
         copy_index["source"] = "augment"
@@ -92,5 +103,9 @@ def augment_demos(demos: DemoSet, params: AugmentParams, up_axis: str,
         index_rows.append(copy_index)
     index = pd.concat(index_rows, ignore_index=True)
     index["n_steps"] = index["n_steps"].astype(np.int64)
-    return replace(train, index=index, scenes=pd.concat(scene_parts, ignore_index=True),
-                   trajectories=pd.concat(traj_parts, ignore_index=True))
+    return replace(
+        train,
+        index=index,
+        scenes=pd.concat(scene_parts, ignore_index=True),
+        trajectories=pd.concat(traj_parts, ignore_index=True),
+    )

@@ -64,8 +64,9 @@ def _check(a: ArrayLike, b: ArrayLike) -> tuple[FloatArray, FloatArray]:
     a = np.ascontiguousarray(a, dtype=np.float64)
     b = np.ascontiguousarray(b, dtype=np.float64)
     if a.ndim != 1 or b.ndim != 1 or len(a) == 0 or len(b) == 0:
-        raise ValueError(f"dtw: expected two non-empty 1-D series, got shapes {a.shape} and "
-                         f"{b.shape}")
+        raise ValueError(
+            f"dtw: expected two non-empty 1-D series, got shapes {a.shape} and {b.shape}"
+        )
     if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
         raise ValueError("dtw: series must be finite")
     n, m = len(a), len(b)
@@ -73,7 +74,8 @@ def _check(a: ArrayLike, b: ArrayLike) -> tuple[FloatArray, FloatArray]:
         raise DTWRatioError(
             f"dtw: reference length {n} and demo length {m} have duration ratio "
             f"{duration_ratio(n, m):.3f} > {MAX_RATIO:g}; the slope constraint [½, 2] admits no "
-            "path (drop the demo or resample it first: align.on_ratio)")
+            "path (drop the demo or resample it first: align.on_ratio)"
+        )
     return a, b
 
 
@@ -155,8 +157,11 @@ def dtw_numpy(a: ArrayLike, b: ArrayLike) -> tuple[float, IntArray, IntArray]:
     for i in range(1, n):
         d = np.abs(a_[i] - b_)
         diag = np.concatenate([inf_col, g[i - 1, :-1]]) + 2.0 * d
-        half = np.concatenate([inf_col, inf_col, g[i - 1, :-2]])[:m] \
-            + 2.0 * np.concatenate([inf_col, d[:-1]]) + d
+        half = (
+            np.concatenate([inf_col, inf_col, g[i - 1, :-2]])[:m]
+            + 2.0 * np.concatenate([inf_col, d[:-1]])
+            + d
+        )
         if i >= 2:
             two = np.concatenate([inf_col, g[i - 2, :-1]]) + 2.0 * np.abs(a_[i - 1] - b_) + d
         else:
@@ -214,8 +219,10 @@ def check_path(ii: ArrayLike, jj: ArrayLike, n: int, m: int) -> None:
     if len(ii_) == 0 or len(ii_) != len(jj_):
         raise ValueError(f"path: expected equal non-empty index arrays, got {len(ii_)}, {len(jj_)}")
     if (ii_[0], jj_[0]) != (0, 0) or (ii_[-1], jj_[-1]) != (n - 1, m - 1):
-        raise ValueError(f"path: expected endpoints (0, 0) and ({n - 1}, {m - 1}), got "
-                         f"({ii_[0]}, {jj_[0]}) and ({ii_[-1]}, {jj_[-1]})")
+        raise ValueError(
+            f"path: expected endpoints (0, 0) and ({n - 1}, {m - 1}), got "
+            f"({ii_[0]}, {jj_[0]}) and ({ii_[-1]}, {jj_[-1]})"
+        )
     di, dj = np.diff(ii_), np.diff(jj_)
     moves = set(zip(di.tolist(), dj.tolist(), strict=True))
     if not moves <= {(1, 1), (1, 0), (0, 1)}:
@@ -228,5 +235,7 @@ def check_path(ii: ArrayLike, jj: ArrayLike, n: int, m: int) -> None:
     twice = straight[1:] & straight[:-1]
     if np.any(twice):
         k = int(np.flatnonzero(twice)[0]) + 2
-        raise ValueError(f"path: two non-diagonal moves in a row ending at point {k} "
-                         f"({ii_[k]}, {jj_[k]}): local slope outside [½, 2]")
+        raise ValueError(
+            f"path: two non-diagonal moves in a row ending at point {k} "
+            f"({ii_[k]}, {jj_[k]}): local slope outside [½, 2]"
+        )

@@ -35,16 +35,21 @@ class NormStats:
             raise ValueError(f"NormStats: expected finite mean and scale > 0, got {self}")
 
     def to_json(self) -> dict[str, Any]:
-        return {"mean": list(self.mean), "scale": self.scale, "units": "mm",
-                "rule": "isotropic z-score: (p - mean) / scale"}
+        return {
+            "mean": list(self.mean),
+            "scale": self.scale,
+            "units": "mm",
+            "rule": "isotropic z-score: (p - mean) / scale",
+        }
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> NormStats:
         mean = data["mean"]
         if len(mean) != 3:
             raise ValueError(f"stats.mean: expected 3 values, got {len(mean)}")
-        return cls(mean=(float(mean[0]), float(mean[1]), float(mean[2])),
-                   scale=float(data["scale"]))
+        return cls(
+            mean=(float(mean[0]), float(mean[1]), float(mean[2])), scale=float(data["scale"])
+        )
 
     def forward(self, df: pd.DataFrame) -> pd.DataFrame:
         """Normalise the x, y, z columns of a scenes or trajectories table (copy)."""
@@ -73,11 +78,11 @@ def fit_stats(trajectories: pd.DataFrame) -> NormStats:
     return NormStats(mean=(float(mean[0]), float(mean[1]), float(mean[2])), scale=scale)
 
 
-
 def fit_stats_points(points: np.ndarray) -> NormStats:
     """`fit_stats` on raw positions (N, 3): mean vector and pooled isotropic scale."""
-    return fit_stats(pd.DataFrame(np.asarray(points, dtype=np.float64).reshape(-1, 3),
-                                  columns=POSITION))
+    return fit_stats(
+        pd.DataFrame(np.asarray(points, dtype=np.float64).reshape(-1, 3), columns=POSITION)
+    )
 
 
 def normalise_demos(demos: DemoSet, fit_on: str = "trajectories") -> tuple[DemoSet, NormStats]:
@@ -91,15 +96,24 @@ def normalise_demos(demos: DemoSet, fit_on: str = "trajectories") -> tuple[DemoS
         raise ValueError("normalise_demos: the input is already normalised (DemoSet.stats set)")
     train = demos.split("train")
     if train.trajectories is None or len(train) == 0:
-        raise ValueError("normalise_demos: expected ≥ 1 train demo with trajectories, got "
-                         f"{len(train)} (splits: {sorted(demos.index['split'].unique())})")
+        raise ValueError(
+            "normalise_demos: expected ≥ 1 train demo with trajectories, got "
+            f"{len(train)} (splits: {sorted(demos.index['split'].unique())})"
+        )
     if fit_on == "trajectories":
         stats = fit_stats(train.trajectories)
     elif fit_on == "trajectories+scenes":
-        stats = fit_stats_points(np.concatenate(
-            [train.trajectories[POSITION].to_numpy(np.float64),
-             train.scenes[POSITION].to_numpy(np.float64)]))
+        stats = fit_stats_points(
+            np.concatenate(
+                [
+                    train.trajectories[POSITION].to_numpy(np.float64),
+                    train.scenes[POSITION].to_numpy(np.float64),
+                ]
+            )
+        )
     else:
-        raise ValueError(f"normalise_demos: fit_on must be 'trajectories' or "
-                         f"'trajectories+scenes', got {fit_on!r}")
+        raise ValueError(
+            f"normalise_demos: fit_on must be 'trajectories' or "
+            f"'trajectories+scenes', got {fit_on!r}"
+        )
     return demos.to_normalised(stats), stats

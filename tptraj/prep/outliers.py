@@ -55,19 +55,26 @@ class Drop:
     z_end: tuple[float, ...] | None = None
 
     def to_json(self) -> dict[str, Any]:
-        out: dict[str, Any] = {"demo_id": self.demo_id, "task": self.task, "reason": self.reason,
-                               "detail": self.detail, "n_steps": self.n_steps}
+        out: dict[str, Any] = {
+            "demo_id": self.demo_id,
+            "task": self.task,
+            "reason": self.reason,
+            "detail": self.detail,
+            "n_steps": self.n_steps,
+        }
         if self.pass_no is not None:
             out["pass"] = self.pass_no
             out["z_start"] = list(self.z_start or ())
             out["z_end"] = list(self.z_end or ())
-            out["max_abs_z"] = float(max(np.abs(self.z_start or (0.0,)).max(),
-                                         np.abs(self.z_end or (0.0,)).max()))
+            out["max_abs_z"] = float(
+                max(np.abs(self.z_start or (0.0,)).max(), np.abs(self.z_end or (0.0,)).max())
+            )
         return out
 
 
-def z_scores(points: np.ndarray, criterion: str, min_sigma: float,
-             leave_one_out: bool = True) -> np.ndarray:
+def z_scores(
+    points: np.ndarray, criterion: str, min_sigma: float, leave_one_out: bool = True
+) -> np.ndarray:
     """Signed per-axis z-scores (N, 3) or Euclidean ones (N, 1) of points (N, 3), N ≥ 3.
 
     leave_one_out: each point is scored against the mean and σ (ddof 0) of the *other*
@@ -94,8 +101,9 @@ def z_scores(points: np.ndarray, criterion: str, min_sigma: float,
     return (dist / max(float(np.sqrt(np.mean(dist**2))), min_sigma))[:, None]
 
 
-def iterated_outliers(starts: np.ndarray, ends: np.ndarray, params: FilterParams
-                      ) -> list[tuple[int, int, np.ndarray, np.ndarray]]:
+def iterated_outliers(
+    starts: np.ndarray, ends: np.ndarray, params: FilterParams
+) -> list[tuple[int, int, np.ndarray, np.ndarray]]:
     """Indices of start/end outliers found by iterated n-σ passes.
 
     starts, ends: (N, 3). Returns (row, pass number from 1, z_start, z_end) per outlier, the
@@ -133,8 +141,9 @@ def split_counts(n: int, weights: SplitWeights) -> dict[str, int]:
     return counts
 
 
-def assign_splits(index: pd.DataFrame, weights: SplitWeights, rng: np.random.Generator
-                  ) -> pd.Series:
+def assign_splits(
+    index: pd.DataFrame, weights: SplitWeights, rng: np.random.Generator
+) -> pd.Series:
     """Split per demo (aligned with `index`), stratified per task, from `rng`."""
     split = pd.Series("unassigned", index=index.index, dtype=object)
     for task in sorted(index["task"].unique()):
@@ -142,14 +151,16 @@ def assign_splits(index: pd.DataFrame, weights: SplitWeights, rng: np.random.Gen
         rows = rows[np.argsort(index.loc[rows, "demo_id"].to_numpy(), kind="stable")]
         order = rows[rng.permutation(len(rows))]
         counts = split_counts(len(rows), weights)
-        labels = np.repeat(np.asarray(SPLITS, dtype=object),
-                           [counts["train"], counts["val"], counts["test"]])
+        labels = np.repeat(
+            np.asarray(SPLITS, dtype=object), [counts["train"], counts["val"], counts["test"]]
+        )
         split.loc[order] = labels
     return split
 
 
-def filter_demos(demos: DemoSet, flagged: dict[str, str], params: FilterParams,
-                 rng: np.random.Generator) -> tuple[DemoSet, dict[str, Any]]:
+def filter_demos(
+    demos: DemoSet, flagged: dict[str, str], params: FilterParams, rng: np.random.Generator
+) -> tuple[DemoSet, dict[str, Any]]:
     """Drop invalid demos and assign splits.
 
     demos: world-mm DemoSet with trajectories; flagged: demo_id → reason from perception
@@ -164,8 +175,10 @@ def filter_demos(demos: DemoSet, flagged: dict[str, str], params: FilterParams,
     honour = bool(assigned.all()) and len(index) > 0
     if assigned.any() and not honour:
         row = int(np.flatnonzero(~assigned.to_numpy())[0])
-        raise ValueError(f"index: row {row} (demo {index['demo_id'].iloc[row]!r}) has split "
-                         "'unassigned' while other rows are assigned; expected all or none")
+        raise ValueError(
+            f"index: row {row} (demo {index['demo_id'].iloc[row]!r}) has split "
+            "'unassigned' while other rows are assigned; expected all or none"
+        )
     traj = demos.trajectories.sort_values(["demo_id", "step"], kind="stable")
     first = traj.groupby("demo_id", sort=False)[["x", "y", "z"]].first()
     last = traj.groupby("demo_id", sort=False)[["x", "y", "z"]].last()
@@ -176,47 +189,68 @@ def filter_demos(demos: DemoSet, flagged: dict[str, str], params: FilterParams,
         alive = []
         for demo_id, n_steps in zip(rows["demo_id"], rows["n_steps"], strict=True):
             if n_steps < params.min_steps:
-                drops.append(Drop(demo_id, task, "too_short",
-                                  f"{n_steps} steps < min_steps {params.min_steps}", n_steps))
+                drops.append(
+                    Drop(
+                        demo_id,
+                        task,
+                        "too_short",
+                        f"{n_steps} steps < min_steps {params.min_steps}",
+                        n_steps,
+                    )
+                )
             elif demo_id in flagged:
                 drops.append(Drop(demo_id, task, "flagged_upstream", flagged[demo_id], n_steps))
             else:
                 alive.append(demo_id)
         ids = np.asarray(alive, dtype=object)
-        found = iterated_outliers(first.loc[ids].to_numpy(np.float64),
-                                  last.loc[ids].to_numpy(np.float64), params)
+        found = iterated_outliers(
+            first.loc[ids].to_numpy(np.float64), last.loc[ids].to_numpy(np.float64), params
+        )
         steps = rows.set_index("demo_id")["n_steps"]
         for k, pass_no, zs, ze in found:
-            drops.append(Drop(
-                str(ids[k]), task, "outlier",
-                f"start or end point beyond {params.n_sigma:g} sigma ({params.criterion}"
-                f"{', leave-one-out' if params.leave_one_out else ''}) of the task mean in "
-                f"pass {pass_no}", int(steps[ids[k]]), pass_no,
-                tuple(float(v) for v in zs), tuple(float(v) for v in ze)))
-        per_task[task] = {"n_input": len(rows),
-                          "n_passes": max((f[1] for f in found), default=0)}
+            drops.append(
+                Drop(
+                    str(ids[k]),
+                    task,
+                    "outlier",
+                    f"start or end point beyond {params.n_sigma:g} sigma ({params.criterion}"
+                    f"{', leave-one-out' if params.leave_one_out else ''}) of the task mean in "
+                    f"pass {pass_no}",
+                    int(steps[ids[k]]),
+                    pass_no,
+                    tuple(float(v) for v in zs),
+                    tuple(float(v) for v in ze),
+                )
+            )
+        per_task[task] = {"n_input": len(rows), "n_passes": max((f[1] for f in found), default=0)}
     dropped_ids = {d.demo_id for d in drops}
     kept = demos.select([d for d in index["demo_id"] if d not in dropped_ids])
     kept_index = kept.index.copy()
     if not honour:
         kept_index["split"] = assign_splits(kept_index, params.split, rng)
-    kept = DemoSet(index=kept_index, scenes=kept.scenes, trajectories=kept.trajectories,
-                   stats=kept.stats)
+    kept = DemoSet(
+        index=kept_index, scenes=kept.scenes, trajectories=kept.trajectories, stats=kept.stats
+    )
     reasons = ("too_short", "flagged_upstream", "outlier")
     for task, info in per_task.items():
-        info["dropped"] = {r: sum(1 for d in drops if d.task == task and d.reason == r)
-                           for r in reasons}
+        info["dropped"] = {
+            r: sum(1 for d in drops if d.task == task and d.reason == r) for r in reasons
+        }
         task_rows = kept_index[kept_index["task"] == task]
         info["n_kept"] = len(task_rows)
         info["splits"] = {s: int((task_rows["split"] == s).sum()) for s in SPLITS}
     unknown = sorted(set(flagged) - set(index["demo_id"]))
     report = {
-        "n_input": len(index), "n_kept": len(kept_index), "n_dropped": len(drops),
+        "n_input": len(index),
+        "n_kept": len(kept_index),
+        "n_dropped": len(drops),
         "dropped_by_reason": {r: sum(1 for d in drops if d.reason == r) for r in reasons},
         "splits": {s: int((kept_index["split"] == s).sum()) for s in SPLITS},
         "splits_honoured": honour,
-        "criterion": params.criterion, "n_sigma": params.n_sigma,
-        "tasks": per_task, "dropped": [d.to_json() for d in drops],
+        "criterion": params.criterion,
+        "n_sigma": params.n_sigma,
+        "tasks": per_task,
+        "dropped": [d.to_json() for d in drops],
         "flagged_unknown_demos": unknown,
     }
     return kept, report
@@ -237,8 +271,9 @@ def flagged_from_report(report: Any, source: str = "perception report") -> dict[
     if isinstance(flagged, dict):
         return {str(k): str(v) for k, v in flagged.items()}
     if not isinstance(flagged, list):
-        raise ValueError(f"{source}: 'flagged' must be a list or an object, got "
-                         f"{type(flagged).__name__}")
+        raise ValueError(
+            f"{source}: 'flagged' must be a list or an object, got {type(flagged).__name__}"
+        )
     out: dict[str, str] = {}
     for k, item in enumerate(flagged):
         if isinstance(item, str):
@@ -248,6 +283,8 @@ def flagged_from_report(report: Any, source: str = "perception report") -> dict[
             detail = item.get("detail")
             out[item["demo_id"]] = f"{reason}: {detail}" if detail else reason
         else:
-            raise ValueError(f"{source}: flagged[{k}]: expected a demo id or an object with "
-                             f"'demo_id', got {item!r}")
+            raise ValueError(
+                f"{source}: flagged[{k}]: expected a demo id or an object with "
+                f"'demo_id', got {item!r}"
+            )
     return out

@@ -1,0 +1,127 @@
+"""End to end: `dvc repro` of the whole DAG on a tiny config, in a temporary git+DVC repo.
+
+Then the team-cache workflow of the README: push to a local-directory remote, clone afresh,
+`dvc pull`, and the clone's `dvc repro` recomputes nothing.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+
+TINY = {
+    "simulate": {"demos_per_task": 8},
+    "filter": {"split": {"train": 6, "val": 1, "test": 1}},
+    "augment": {"copies": 1},
+    "models": {
+        "tp_transformer": {
+            "preset": "default",
+            "max_epochs": 2,
+            "d_model": 16,
+            "n_heads": 2,
+            "d_ff": 32,
+        }
+    },
+}
+
+
+def run(args: list[str], cwd: Path) -> str:
+    env = {
+        **os.environ,
+        "DVC_NO_ANALYTICS": "1",
+        "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}",
+    }
+    proc = subprocess.run(args, cwd=cwd, env=env, capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, f"{' '.join(args)} failed:\n{proc.stdout}\n{proc.stderr}"
+    return proc.stdout + proc.stderr
+
+
+def dvc(*args: str, cwd: Path) -> str:
+    return run([sys.executable, "-m", "dvc", *args], cwd)
+
+
+def git(*args: str, cwd: Path) -> str:
+    return run(["git", *args], cwd)
+
+
+def merge(base: dict, override: dict) -> dict:
+    out = dict(base)
+    for key, value in override.items():
+        out[key] = merge(base.get(key) or {}, value) if isinstance(value, dict) else value
+    return out
+
+
+@pytest.fixture(scope="module")
+def tiny_project(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    proj = tmp_path_factory.mktemp("e2e") / "proj"
+    files = subprocess.run(
+        ["git", "ls-files", "-co", "--exclude-standard"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.split()
+    for rel in files:
+        src = ROOT / rel
+        if not src.is_file() or rel == "dvc.lock" or rel.startswith(("benchmarks/assembly/",)):
+            continue
+        dst = proj / rel
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(src, dst)
+    params = yaml.safe_load((proj / "params.yaml").read_text())
+    (proj / "params.yaml").write_text(yaml.safe_dump(merge(params, TINY), sort_keys=False))
+    git("init", "-q", cwd=proj)
+    git("add", "-A", cwd=proj)
+    git("commit", "-qm", "tiny project", cwd=proj)
+    return proj
+
+
+def test_repro_runs_every_stage_and_scores_every_model(tiny_project: Path) -> None:
+    out = dvc("repro", cwd=tiny_project)
+    for stage in (
+        "simulate",
+        "triangulate",
+        "fit_poses",
+        "filter",
+        "align",
+        "normalise",
+        "augment",
+        "train@tp_transformer",
+        "train@tpgmm",
+        "evaluate",
+    ):
+        assert f"Running stage '{stage}'" in out, stage
+    metrics = json.loads((tiny_project / "eval" / "metrics.json").read_text())
+    models = yaml.safe_load((tiny_project / "params.yaml").read_text())["models"]
+    text = json.dumps(metrics)
+    for name in models:
+        assert name in text, f"eval/metrics.json has no entry for {name}"
+    assert (tiny_project / "eval" / "predictions.parquet").exists()
+    again = dvc("repro", cwd=tiny_project)
+    assert "Running stage" not in again, again
+
+
+def test_team_cache_round_trip(tiny_project: Path, tmp_path: Path) -> None:
+    if not (tiny_project / "dvc.lock").exists():
+        dvc("repro", cwd=tiny_project)
+    remote = tmp_path / "team-cache"
+    dvc("remote", "add", "-d", "team", str(remote), cwd=tiny_project)
+    git("add", "-A", cwd=tiny_project)
+    git("commit", "-qm", "results + remote", cwd=tiny_project)
+    dvc("push", cwd=tiny_project)
+    clone = tmp_path / "clone"
+    git("clone", "-q", str(tiny_project), str(clone), cwd=tmp_path)
+    dvc("pull", cwd=clone)
+    status = dvc("status", cwd=clone)
+    assert "up to date" in status, status
+    out = dvc("repro", cwd=clone)
+    assert "Running stage" not in out, out
