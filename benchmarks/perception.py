@@ -66,7 +66,8 @@ def main() -> None:
     t0 = time.perf_counter()
     session = read_session(args.raw)
     pairs = {
-        d.demo_id: read_stereo_pair(args.raw, d, session.calibration, tp) for d in session.demos
+        d.demo_id: read_stereo_pair(args.raw, d, session.calibration, tp, session.templates)
+        for d in session.demos
     }
     clock["read DLC CSVs"] = time.perf_counter() - t0
     t = time.perf_counter()

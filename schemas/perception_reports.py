@@ -45,6 +45,8 @@ class TriangulateDemo(_Strict):
     points_by_individual: dict[str, PointCounts]
     normalised_missing: dict[str, NormalisedCounts]
     reproj_px_median: float | None = Field(default=None, ge=0)
+    # instance -> the DLC individuals whose detections are its candidates (session.individual_pools)
+    pooled_individuals: dict[str, list[str]] = Field(default_factory=dict)
 
 
 class TriangulateReport(_Strict):

@@ -1,9 +1,9 @@
 """Stage triangulate: DLC 2D detections of both cameras → 3D markers (formats.md §3, method A).
 
-Reads `${paths.raw}` (demos.csv, session/calibration.json, <demo>/left.csv + right.csv or
-DLC-named files); writes `${paths.markers}` (accepted points only, left-camera mm) and
+Reads `${paths.raw}` (demos.csv, session/calibration.json + templates.json, <demo>/left.csv +
+right.csv or DLC-named files); writes `${paths.markers}` (accepted points only, left-camera mm) and
 `${paths.reports}/triangulate.json` (every keypoint counted by outcome, quirks normalised to
-missing per view, frames dropped by truncation).
+missing per view, frames dropped by truncation, DLC individuals pooled into each instance).
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from schemas.params.base import PathsParams
 from schemas.params.perception import TriangulateParams
 from schemas.perception_reports import TriangulateReport
 from tptraj import io
-from tptraj.perception.calibration import read_calibration, read_demos_csv
+from tptraj.perception.calibration import read_calibration, read_demos_csv, read_templates
 from tptraj.perception.session import read_stereo_pair, triangulate_demos
 
 
@@ -24,8 +24,9 @@ def main() -> None:
     params = io.load_params("triangulate", TriangulateParams)
     raw = Path(paths.raw)
     calib = read_calibration(raw / "session" / "calibration.json")
+    templates = read_templates(raw / "session" / "templates.json")
     pairs = {
-        d.demo_id: read_stereo_pair(raw, d, calib, params)
+        d.demo_id: read_stereo_pair(raw, d, calib, params, templates)
         for d in read_demos_csv(raw / "demos.csv")
     }
     markers, report = triangulate_demos(pairs, calib, params)

@@ -98,6 +98,7 @@ def dlc_csv(
     xy: np.ndarray,
     lik: np.ndarray,
     scorer: str = "DLC_resnet50_labJan1shuffle1_1000",
+    decimals: int = 4,
 ) -> str:
     """Multi-animal DLC CSV text; xy (F, K, 2) with NaN = empty cell, lik (F, K)."""
     cols = [c for _ in keys for c in ("x", "y", "likelihood")]
@@ -109,7 +110,7 @@ def dlc_csv(
     ]
 
     def cell(v: float) -> str:
-        return "" if np.isnan(v) else f"{v:.4f}"
+        return "" if np.isnan(v) else f"{v:.{decimals}f}"
 
     for f in range(len(xy)):
         vals = [cell(v) for k in range(len(keys)) for v in (*xy[f, k], lik[f, k])]

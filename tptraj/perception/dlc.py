@@ -325,3 +325,35 @@ def check_stereo_pair(
 
     dropped = len(left.frames) + len(right.frames) - 2 * len(common)
     return take(left, None), take(right, order), dropped
+
+
+def pool_individuals(table: DlcTable, pools: dict[str, list[str]]) -> DlcTable:
+    """Merge DLC individuals into instances: `pools` maps an instance to the DLC individuals
+    (the instance itself included when it is in the file) whose detections of each bodypart
+    become the alternative candidates of (instance, bodypart) (formats.md §1.4, multi-animal).
+
+    Returns a table with xy (F, K', S·C, 2), likelihood (F, K', S·C): S = the most sources of a
+    pooled keypoint, slots without a source NaN. Keys of other individuals keep their candidates.
+    """
+    if not pools:
+        return table
+    rename = {src: inst for inst, srcs in pools.items() for src in srcs}
+    sources: dict[tuple[str, str], list[int]] = {}
+    for k, (ind, part) in enumerate(table.keys):
+        sources.setdefault((rename.get(ind, ind), part), []).append(k)
+    n_src = max(len(v) for v in sources.values())
+    # index K is an all-NaN keypoint that pads the keys with fewer sources
+    src = np.full((len(sources), n_src), len(table.keys))
+    for i, ks in enumerate(sources.values()):
+        src[i, : len(ks)] = ks
+    n_f, _, n_c = table.likelihood.shape
+    xy = np.concatenate([table.xy, np.full((n_f, 1, n_c, 2), np.nan)], axis=1)[:, src]
+    lik = np.concatenate([table.likelihood, np.full((n_f, 1, n_c), np.nan)], axis=1)[:, src]
+    return DlcTable(
+        table.path,
+        table.frames,
+        list(sources),
+        xy.reshape(n_f, len(sources), n_src * n_c, 2),
+        lik.reshape(n_f, len(sources), n_src * n_c),
+        table.normalised,
+    )

@@ -7,7 +7,7 @@ and `fit_demos` are pure functions of what they read.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +31,7 @@ from tptraj.perception.dlc import (
     DlcTable,
     check_stereo_pair,
     find_dlc_file,
+    pool_individuals,
     read_dlc_csv,
 )
 from tptraj.perception.ndi import ToolTrack, read_tracker
@@ -93,17 +94,72 @@ class StereoPair:
     left: DlcTable
     right: DlcTable
     frames_truncated: int
+    pooled: dict[str, list[str]] = field(default_factory=dict)  # instance -> DLC individuals
+
+
+def individual_pools(
+    path: str,
+    keys: list[tuple[str, str]],
+    demo: DemoEntry,
+    templates: dict[str, dict[str, FloatArray]],
+) -> dict[str, list[str]]:
+    """Which DLC individuals of a file are alternative detections of which listed instance.
+
+    A DLC individual not listed in demos.csv is of type t when its bodyparts are all markers of
+    t's template, t one of the demo's types. If t has one listed instance, every such individual
+    is pooled into it (with the instance's own columns, if any); with several listed instances the
+    assignment is ambiguous and raises. Individuals of no demo type stay unused.
+    """
+    parts: dict[str, set[str]] = {}
+    for ind, part in keys:
+        parts.setdefault(ind, set()).add(part)
+    types = sorted(set(demo.individuals.values()))
+    by_type: dict[str, list[str]] = {}
+    for ind in parts:  # file order
+        if ind in demo.individuals:
+            continue
+        fits = [t for t in types if parts[ind] <= templates[t].keys()]
+        if len(fits) > 1:
+            raise DlcFormatError(
+                f"{path}: individual {ind!r} (not in demos.csv, demo {demo.demo_id!r}): its "
+                f"bodyparts {sorted(parts[ind])} are markers of several object types {fits}; "
+                "expected exactly one: name the DLC individual after an instance in demos.csv"
+            )
+        if fits:
+            by_type.setdefault(fits[0], []).append(ind)
+    pools = {}
+    for otype, extra in sorted(by_type.items()):
+        listed = [i for i, t in demo.individuals.items() if t == otype]
+        if len(listed) > 1:
+            raise DlcFormatError(
+                f"{path}: DLC individuals {extra} (not in demos.csv) have the markers of type "
+                f"{otype!r}, of which demo {demo.demo_id!r} lists {len(listed)} instances "
+                f"{listed}: cannot tell which instance they detect; expected one listed "
+                "instance per type, or DLC individuals named after the instances"
+            )
+        pools[listed[0]] = ([listed[0]] if listed[0] in parts else []) + extra
+    return pools
 
 
 def read_stereo_pair(
-    raw: str | Path, demo: DemoEntry, calib: StereoCalibration, params: TriangulateParams
+    raw: str | Path,
+    demo: DemoEntry,
+    calib: StereoCalibration,
+    params: TriangulateParams,
+    templates: dict[str, dict[str, FloatArray]] | None = None,
 ) -> StereoPair:
-    """Both DLC files of a demo, checked against each other, the image size and demos.csv."""
+    """Both DLC files of a demo, checked against each other, the image size and demos.csv, with
+    unlisted individuals pooled into instances (`individual_pools`). templates: the session's,
+    or None to read `<raw>/session/templates.json`."""
     d = Path(raw) / demo.demo_id
     size = (calib.image_width, calib.image_height)
     left = read_dlc_csv(find_dlc_file(d, "left"), params.pcutoff, size)
     right = read_dlc_csv(find_dlc_file(d, "right"), params.pcutoff, size)
     left, right, dropped = check_stereo_pair(left, right, params.allow_truncate)
+    if templates is None:
+        templates = read_templates(Path(raw) / "session" / "templates.json")
+    pools = individual_pools(left.path, left.keys, demo, templates)
+    left, right = pool_individuals(left, pools), pool_individuals(right, pools)
     present = {k[0] for k in left.keys}
     for inst in demo.individuals:
         if inst not in present:
@@ -112,14 +168,15 @@ def read_stereo_pair(
                 f"{demo.demo_id!r}) is not in the DLC file (individuals "
                 f"{sorted(present)})"
             )
-    return StereoPair(left, right, dropped)
+    return StereoPair(left, right, dropped, pools)
 
 
 def triangulate_demos(
     pairs: dict[str, StereoPair], calib: StereoCalibration, params: TriangulateParams
 ) -> tuple[pd.DataFrame, dict[str, Any]]:
     """MarkerRow table of every demo and the report (per demo: points by status reason, DLC
-    entries normalised to missing per view, frames dropped by truncation)."""
+    entries normalised to missing per view, frames dropped by truncation, DLC individuals
+    pooled into each instance)."""
     checks = TriangulationChecks(
         params.max_epipolar_px, params.max_reproj_px, params.min_depth_mm, params.max_depth_mm
     )
@@ -140,6 +197,7 @@ def triangulate_demos(
             },
             "normalised_missing": {"left": pair.left.normalised, "right": pair.right.normalised},
             "reproj_px_median": float(np.median(tri.reproj_px[ok])) if ok.any() else None,
+            "pooled_individuals": pair.pooled,
         }
         for k, v in counts.items():
             totals[k] = totals.get(k, 0) + v
