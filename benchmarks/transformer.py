@@ -79,8 +79,15 @@ def load_data(args: argparse.Namespace) -> tuple[DemoSet, DemoSet, str]:
 def train_preset(
     preset: str, budget_s: float, train: DemoSet, val: DemoSet, seed: int
 ) -> tuple[TPTransformer, list[dict[str, float | None]]]:
-    # the budget decides when to stop; patience is lifted so early stopping does not
-    params = TransformerParams(preset=preset, time_budget_s=budget_s)  # type: ignore[arg-type]
+    # "default" = what the pipeline trains: params.yaml's models.tp_transformer when it names
+    # the default preset; the budget decides when to stop, patience is lifted so early
+    # stopping does not
+    entry: dict[str, object] = {"preset": preset}
+    if preset == "default" and Path("params.yaml").exists():
+        configured = (io.read_params_file().get("models") or {}).get("tp_transformer") or {}
+        if configured.get("preset", "default") == "default":
+            entry = {**configured, "preset": "default"}
+    params = TransformerParams.model_validate({**entry, "time_budget_s": budget_s})
     params = params.model_copy(update={"patience": params.max_epochs})
     model = TPTransformer(params).fit(train, val, np.random.default_rng(seed))
     return model, model.history_
