@@ -30,9 +30,12 @@ from tptraj.perception.dlc import (
 )
 from tptraj.perception.ndi import NdiFormatError, read_labview_txt, read_ndi_track_csv
 
-REAL = Path("/work/shared/data/realfiles")
+# ../shared beside the project root (as the checkout and CI lay it out)
+REAL = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "realfiles"
 REAL_FILES = sorted(REAL.glob("*.csv")) if REAL.exists() else []
-needs_real = pytest.mark.skipif(not REAL_FILES, reason="real third-party files not present")
+needs_real = pytest.mark.skipif(
+    not REAL_FILES, reason=f"real third-party files not present (expected them in {REAL})"
+)
 
 
 # --- real files -----------------------------------------------------------------------------
