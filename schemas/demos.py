@@ -22,8 +22,10 @@ from schemas.contract import QUAT_COLUMNS, ArtifactRow
 Split = Literal["train", "val", "test", "unassigned"]
 
 
-class SceneRow(ArtifactRow):
-    """One object instance of one demo, at its initial pose (a task parameter)."""
+class ObjectPoseRow(ArtifactRow):
+    """The columns every per-object pose table starts with: which object, and its world pose.
+
+    Subclasses append their own columns (pydantic keeps base-class fields first)."""
 
     primary_key: ClassVar[tuple[str, ...]] = ("demo_id", "individual")
     quaternions: ClassVar[tuple[tuple[str, str, str, str], ...]] = (QUAT_COLUMNS,)
@@ -38,6 +40,11 @@ class SceneRow(ArtifactRow):
     qy: float = Field(ge=-1, le=1)
     qz: float = Field(ge=-1, le=1)
     qw: float = Field(ge=-1, le=1)
+
+
+class SceneRow(ObjectPoseRow):
+    """One object instance of one demo, at its initial pose (a task parameter)."""
+
     has_orientation: bool
     fit_rms_mm: float = Field(ge=0)
     n_markers: int = Field(ge=0)

@@ -6,26 +6,18 @@ from typing import ClassVar
 
 from pydantic import Field
 
-from schemas.contract import QUAT_COLUMNS, ArtifactRow
+from schemas.contract import ArtifactRow
+from schemas.demos import TrajectoryRow
 
 
-class PredictionRow(ArtifactRow):
-    """One predicted gripper pose: model, test demo, step (TrajectoryRow layout + `model`)."""
+class PredictionRow(TrajectoryRow):
+    """One predicted gripper pose: the TrajectoryRow columns, then the `model` that made it."""
 
     primary_key: ClassVar[tuple[str, ...]] = ("model", "demo_id", "step")
-    quaternions: ClassVar[tuple[tuple[str, str, str, str], ...]] = (QUAT_COLUMNS,)
+    # steps are contiguous per (model, demo); demo ids repeat across models
+    contiguous: ClassVar[tuple[str, str] | None] = None
 
     model: str = Field(min_length=1)
-    demo_id: str = Field(min_length=1)
-    step: int = Field(ge=0)
-    t: float = Field(ge=0)
-    x: float
-    y: float
-    z: float
-    qx: float = Field(ge=-1, le=1)
-    qy: float = Field(ge=-1, le=1)
-    qz: float = Field(ge=-1, le=1)
-    qw: float = Field(ge=-1, le=1)
 
 
 class AdeRow(ArtifactRow):

@@ -10,7 +10,8 @@ from typing import ClassVar, Literal
 
 from pydantic import Field
 
-from schemas.contract import QUAT_COLUMNS, ArtifactRow
+from schemas.contract import ArtifactRow
+from schemas.demos import ObjectPoseRow
 
 FaultKind = Literal["none", "glitch", "wrong_start"]
 # What the DLC file holds for one marker in one camera and frame:
@@ -43,22 +44,9 @@ class TruthDemoRow(ArtifactRow):
     fault_offset_mm: float = Field(ge=0)
 
 
-class TruthObjectRow(ArtifactRow):
+class TruthObjectRow(ObjectPoseRow):
     """The initial (world) pose of one object instance (its template's centroid frame)."""
 
-    primary_key: ClassVar[tuple[str, ...]] = ("demo_id", "individual")
-    quaternions: ClassVar[tuple[tuple[str, str, str, str], ...]] = (QUAT_COLUMNS,)
-
-    demo_id: str = Field(min_length=1)
-    individual: str = Field(min_length=1)
-    object_type: str = Field(min_length=1)
-    x: float
-    y: float
-    z: float
-    qx: float = Field(ge=-1, le=1)
-    qy: float = Field(ge=-1, le=1)
-    qz: float = Field(ge=-1, le=1)
-    qw: float = Field(ge=-1, le=1)
     # first frame the object moves (grasped / struck); n_frames when it never moves
     first_moving_frame: int = Field(ge=0)
 

@@ -14,7 +14,7 @@ from schemas.params.transformer import TransformerParams
 from tptraj.data import DemoSet, trajectories_frame
 from tptraj.geometry import quat_about_axis, quat_rotate, quat_slerp
 from tptraj.models.protocol import REGISTRY, FitContext
-from tptraj.models.transformer import TPTransformer, TPTransformerNet, count_parameters
+from tptraj.models.transformer import TPTransformer, TPTransformerNet, count_parameters, policy
 from tptraj.models.transformer.configuration import NetworkConfig, Vocabulary
 from tptraj.models.transformer.modeling import DecoderLayer, EncoderLayer, sinusoidal_encoding
 from tptraj.models.transformer.policy import ade_per_demo, encode, vocabulary_of
@@ -279,7 +279,7 @@ def test_two_demos_are_overfit() -> None:
     assert per_demo.mean() == pytest.approx(best, rel=1e-3)  # world mm, like the metric
 
 
-def test_resume_after_interruption_gives_the_uninterrupted_weights(tmp_path) -> None:
+def test_resume_after_interruption_gives_the_uninterrupted_weights(tmp_path, monkeypatch) -> None:
     train, val = normalised_sets(3, 2)
     n = 3
     full = tiny_model(max_epochs=2 * n, dropout=0.1, patience=100)
@@ -313,6 +313,19 @@ def test_resume_after_interruption_gives_the_uninterrupted_weights(tmp_path) -> 
         train, val, np.random.default_rng(7), FitContext(run_dir=run, on_epoch_end=other.append)
     )
     assert other == [1, 2]
+    # the same code and config find that run finished: nothing to train
+    same: list[int] = []
+    tiny_model(max_epochs=2, lr=5e-3).fit(
+        train, val, np.random.default_rng(7), FitContext(run_dir=run, on_epoch_end=same.append)
+    )
+    assert same == []
+    # other code with the same config (e.g. an edited training loop) trains afresh
+    monkeypatch.setattr(policy, "CODE_VERSION", "edited")
+    rerun: list[int] = []
+    tiny_model(max_epochs=2, lr=5e-3).fit(
+        train, val, np.random.default_rng(7), FitContext(run_dir=run, on_epoch_end=rerun.append)
+    )
+    assert rerun == [1, 2]
 
 
 def test_save_load_round_trip_and_seeded_determinism(tmp_path) -> None:

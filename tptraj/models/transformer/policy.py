@@ -41,6 +41,7 @@ PREDICT_CHUNK = 4096  # demos per forward pass at inference
 
 # --- tensors from DemoSets ---------------------------------------------------------------
 
+
 @dataclass(frozen=True)
 class Batch:
     """A padded set of demos. N demos, O objects, T steps, F token width."""
@@ -58,9 +59,15 @@ class Batch:
 
     def take(self, idx: torch.Tensor) -> Batch:
         ids = [self.demo_ids[i] for i in idx.tolist()]
-        return Batch(ids, self.objects[idx], self.object_mask[idx], self.queries[idx],
-                     self.step_mask[idx], self.orientation[idx],
-                     None if self.targets is None else self.targets[idx])
+        return Batch(
+            ids,
+            self.objects[idx],
+            self.object_mask[idx],
+            self.queries[idx],
+            self.step_mask[idx],
+            self.orientation[idx],
+            None if self.targets is None else self.targets[idx],
+        )
 
 
 def vocabulary_of(train: DemoSet) -> Vocabulary:
@@ -69,9 +76,12 @@ def vocabulary_of(train: DemoSet) -> Vocabulary:
     dt = np.diff(t["t"].to_numpy(np.float64))
     dt = dt[dt > 0]
     rate = 1.0 / float(np.median(dt)) if len(dt) else 12.5
-    return Vocabulary.from_data(list(train.scenes["object_type"].unique()),
-                                list(train.index["task"].unique()),
-                                int(train.index["n_steps"].max()), rate)
+    return Vocabulary.from_data(
+        list(train.scenes["object_type"].unique()),
+        list(train.index["task"].unique()),
+        int(train.index["n_steps"].max()),
+        rate,
+    )
 
 
 def encode(demos: DemoSet, vocab: Vocabulary) -> Batch:
@@ -79,9 +89,13 @@ def encode(demos: DemoSet, vocab: Vocabulary) -> Batch:
     index = demos.index.reset_index(drop=True)
     n = len(index)
     row_of = {d: i for i, d in enumerate(index["demo_id"])}
-    task_col = np.array([vocab.task_column(task, f"index row {i} (demo {d!r})")
-                         for i, (d, task) in enumerate(zip(index["demo_id"], index["task"],
-                                                           strict=True))], dtype=np.int64)
+    task_col = np.array(
+        [
+            vocab.task_column(task, f"index row {i} (demo {d!r})")
+            for i, (d, task) in enumerate(zip(index["demo_id"], index["task"], strict=True))
+        ],
+        dtype=np.int64,
+    )
     scenes = demos.scenes
     demo_row = scenes["demo_id"].map(row_of).to_numpy()
     keep = ~pd.isna(demo_row)
@@ -94,9 +108,12 @@ def encode(demos: DemoSet, vocab: Vocabulary) -> Batch:
     objects[demo_row, slot, :3] = scenes[["x", "y", "z"]].to_numpy(np.float64)
     known = scenes["has_orientation"].to_numpy(bool)[:, None]
     objects[demo_row, slot, 3:7] = scenes[["qx", "qy", "qz", "qw"]].to_numpy(np.float64) * known
-    types = [vocab.type_column(o, f"scenes: demo {d!r}, individual {ind!r}")
-             for d, ind, o in zip(scenes["demo_id"], scenes["individual"],
-                                  scenes["object_type"], strict=True)]
+    types = [
+        vocab.type_column(o, f"scenes: demo {d!r}, individual {ind!r}")
+        for d, ind, o in zip(
+            scenes["demo_id"], scenes["individual"], scenes["object_type"], strict=True
+        )
+    ]
     objects[demo_row, slot, np.asarray(types, np.int64)] = 1.0
     objects[demo_row, slot, task_col[demo_row]] = 1.0
     mask[demo_row, slot] = True
@@ -117,18 +134,27 @@ def encode(demos: DemoSet, vocab: Vocabulary) -> Batch:
         rows = tr["demo_id"].map(row_of).to_numpy()
         ok = ~pd.isna(rows)
         full = np.zeros((n, t_max, 7), np.float32)
-        full[rows[ok].astype(np.int64), tr["step"].to_numpy(np.int64)[ok]] = \
-            tr.loc[ok, POSE].to_numpy(np.float64)
+        full[rows[ok].astype(np.int64), tr["step"].to_numpy(np.int64)[ok]] = tr.loc[
+            ok, POSE
+        ].to_numpy(np.float64)
         targets = torch.from_numpy(full)
-    return Batch(list(index["demo_id"]), torch.from_numpy(objects), torch.from_numpy(mask),
-                 torch.from_numpy(queries), torch.from_numpy(step_mask),
-                 torch.from_numpy(index["has_orientation"].to_numpy(bool, copy=True)), targets)
+    return Batch(
+        list(index["demo_id"]),
+        torch.from_numpy(objects),
+        torch.from_numpy(mask),
+        torch.from_numpy(queries),
+        torch.from_numpy(step_mask),
+        torch.from_numpy(index["has_orientation"].to_numpy(bool, copy=True)),
+        targets,
+    )
 
 
 # --- loss and metrics --------------------------------------------------------------------
 
-def ade_per_demo(pred: torch.Tensor, target: torch.Tensor, step_mask: torch.Tensor,
-                 orientation: torch.Tensor) -> torch.Tensor:
+
+def ade_per_demo(
+    pred: torch.Tensor, target: torch.Tensor, step_mask: torch.Tensor, orientation: torch.Tensor
+) -> torch.Tensor:
     """Thesis eq. 3.8 per demo over its valid steps: mean_t sqrt(‖Δp‖² + ‖Δq‖²).
 
     pred, target (B, T, 7); step_mask (B, T); orientation (B,) — False drops the ‖Δq‖² term.
@@ -149,8 +175,9 @@ def position_metrics(pred: torch.Tensor, batch: Batch) -> tuple[float, float | N
     if not bool(batch.orientation.any()):
         return ade, None
     q, q_true = pred[..., 3:], batch.targets[..., 3:]
-    d = torch.minimum(torch.linalg.vector_norm(q - q_true, dim=-1),
-                      torch.linalg.vector_norm(q + q_true, dim=-1))  # (B, T)
+    d = torch.minimum(
+        torch.linalg.vector_norm(q - q_true, dim=-1), torch.linalg.vector_norm(q + q_true, dim=-1)
+    )  # (B, T)
     ndq = (d * m).sum(1) / m.sum(1)
     return ade, float(ndq[batch.orientation].mean())
 
@@ -169,6 +196,7 @@ def learning_rate(params: TransformerParams, epoch: int) -> float:
 
 # --- checkpoints ---------------------------------------------------------------------------
 
+
 @dataclass
 class TrainState:
     """Everything but tensors that a resumed run needs (stored as JSON)."""
@@ -181,8 +209,24 @@ class TrainState:
     history: list[dict[str, float | None]] = field(default_factory=list)
 
 
+def _code_version() -> str:
+    """Hash of the transformer's own source: a checkpoint made by other code is not resumed
+    (a changed model or training loop with an unchanged config must train afresh)."""
+    import inspect
+
+    from tptraj.models.transformer import configuration, modeling
+
+    h = hashlib.sha256(torch.__version__.encode())
+    for module in (configuration, modeling, inspect.getmodule(_code_version)):
+        h.update(inspect.getsource(module).encode())  # type: ignore[arg-type]
+    return h.hexdigest()
+
+
+CODE_VERSION = _code_version()
+
+
 def fingerprint(*parts: Any) -> str:
-    """A run's identity: the config, vocabulary, seed and training tensors."""
+    """A run's identity: the code, config, vocabulary, seed and training tensors."""
     h = hashlib.sha256()
     for part in parts:
         if isinstance(part, torch.Tensor):
@@ -192,9 +236,15 @@ def fingerprint(*parts: Any) -> str:
     return h.hexdigest()
 
 
-def save_checkpoint(path: Path, net: TPTransformerNet, best: dict[str, torch.Tensor],
-                    opt: torch.optim.Optimizer, shuffle: torch.Generator, state: TrainState,
-                    run_id: str) -> None:
+def save_checkpoint(
+    path: Path,
+    net: TPTransformerNet,
+    best: dict[str, torch.Tensor],
+    opt: torch.optim.Optimizer,
+    shuffle: torch.Generator,
+    state: TrainState,
+    run_id: str,
+) -> None:
     """One atomic safetensors file: weights, best weights, Adam moments, RNG states; the
     scalar state and optimizer hyperparameters as JSON in its metadata (no pickle)."""
     tensors = {f"model.{k}": v.detach().clone() for k, v in net.state_dict().items()}
@@ -205,14 +255,18 @@ def save_checkpoint(path: Path, net: TPTransformerNet, best: dict[str, torch.Ten
             tensors[f"opt.{i}.{name}"] = torch.as_tensor(value).clone()
     tensors["rng.torch"] = torch.get_rng_state()
     tensors["rng.shuffle"] = shuffle.get_state()
-    meta = {"run_id": run_id, "state": json.dumps(state.__dict__),
-            "param_groups": json.dumps(opt_state["param_groups"])}
+    meta = {
+        "run_id": run_id,
+        "state": json.dumps(state.__dict__),
+        "param_groups": json.dumps(opt_state["param_groups"]),
+    }
     with io.atomic_path(path, ".safetensors") as tmp:
         save_file(tensors, str(tmp), metadata=meta)
 
 
-def load_checkpoint(path: Path, net: TPTransformerNet, opt: torch.optim.Optimizer,
-                    shuffle: torch.Generator) -> tuple[TrainState, dict[str, torch.Tensor]]:
+def load_checkpoint(
+    path: Path, net: TPTransformerNet, opt: torch.optim.Optimizer, shuffle: torch.Generator
+) -> tuple[TrainState, dict[str, torch.Tensor]]:
     from safetensors import safe_open
 
     with safe_open(str(path), framework="pt") as f:
@@ -242,6 +296,7 @@ def checkpoint_run_id(path: Path) -> str | None:
 
 # --- the model -----------------------------------------------------------------------------
 
+
 @register
 class TPTransformer(TrajectoryModel):
     """Thesis §3.4 TP-Transformer. After fit: `net_`, `vocab_`, `history_`."""
@@ -261,9 +316,15 @@ class TPTransformer(TrajectoryModel):
             raise ValueError(f"{self.name}.fit: the validation set has no trajectories")
         seed = int(rng.integers(2**62))
         assert data.targets is not None and self.stats_ is not None
-        run_id = fingerprint(p.model_dump(mode="json"), vocab.to_json(), seed, data.objects,
-                             data.targets, *(() if val_data is None else
-                                             (val_data.objects, val_data.targets)))
+        run_id = fingerprint(
+            CODE_VERSION,
+            p.model_dump(mode="json"),
+            vocab.to_json(),
+            seed,
+            data.objects,
+            data.targets,
+            *(() if val_data is None else (val_data.objects, val_data.targets)),
+        )
         scale = self.stats_.scale
         with torch.random.fork_rng(devices=[]):  # our seeds never leak into global state
             torch.manual_seed(seed)
@@ -276,29 +337,50 @@ class TPTransformer(TrajectoryModel):
             ckpt = None if ctx.run_dir is None else Path(ctx.run_dir) / "last.safetensors"
             if ckpt is not None:
                 Path(ctx.run_dir or ".").mkdir(parents=True, exist_ok=True)
-                io.write_json({"model": self.name, "config": p.model_dump(mode="json"),
-                               "vocabulary": vocab.to_json(), "network": cfg.to_json(),
-                               "run_id": run_id}, ckpt.parent / "config.json")
+                io.write_json(
+                    {
+                        "model": self.name,
+                        "config": p.model_dump(mode="json"),
+                        "vocabulary": vocab.to_json(),
+                        "network": cfg.to_json(),
+                        "run_id": run_id,
+                    },
+                    ckpt.parent / "config.json",
+                )
                 if checkpoint_run_id(ckpt) == run_id:
                     state, best = load_checkpoint(ckpt, net, opt, shuffle)
             if ctx.live is not None:  # a resumed run redraws its curves from the start
                 for row in state.history:
                     self._log(ctx.live, row)
-            self._train_loop(net, opt, shuffle, state, best, data, val_data, scale, ckpt,
-                             run_id)
+            self._train_loop(net, opt, shuffle, state, best, data, val_data, scale, ckpt, run_id)
             net.load_state_dict(best)
         net.eval()
         self.net_, self.vocab_, self.history_ = net, vocab, state.history
 
-    def _train_loop(self, net: TPTransformerNet, opt: torch.optim.Optimizer,
-                    shuffle: torch.Generator, state: TrainState, best: dict[str, torch.Tensor],
-                    data: Batch, val_data: Batch | None, scale: float, ckpt: Path | None,
-                    run_id: str) -> None:
+    def _train_loop(
+        self,
+        net: TPTransformerNet,
+        opt: torch.optim.Optimizer,
+        shuffle: torch.Generator,
+        state: TrainState,
+        best: dict[str, torch.Tensor],
+        data: Batch,
+        val_data: Batch | None,
+        scale: float,
+        ckpt: Path | None,
+        run_id: str,
+    ) -> None:
         p, ctx = self.config, self.fit_context
         n = len(data)
         size = n if p.batch_size is None else min(p.batch_size, n)
-        bar = tqdm(total=p.max_epochs, initial=state.epoch, disable=not ctx.progress,
-                   desc=self.name, unit="epoch", dynamic_ncols=True)
+        bar = tqdm(
+            total=p.max_epochs,
+            initial=state.epoch,
+            disable=not ctx.progress,
+            desc=self.name,
+            unit="epoch",
+            dynamic_ncols=True,
+        )
         started = time.perf_counter() - state.elapsed_s
         stop = state.bad_epochs >= p.patience
         while state.epoch < p.max_epochs and not stop:
@@ -319,13 +401,19 @@ class TPTransformer(TrajectoryModel):
                 opt.step()
                 total += float(loss.detach()) * len(idx)
             state.epoch += 1
-            row: dict[str, float | None] = {"epoch": state.epoch, "train_loss": total / n,
-                                            "lr": lr, "val_ade_mm": None, "val_ndq": None}
+            row: dict[str, float | None] = {
+                "epoch": state.epoch,
+                "train_loss": total / n,
+                "lr": lr,
+                "val_ade_mm": None,
+                "val_ndq": None,
+            }
             if val_data is not None:
                 net.eval()
                 with torch.inference_mode():
-                    pv = net(val_data.objects, val_data.object_mask, val_data.queries,
-                             val_data.step_mask)
+                    pv = net(
+                        val_data.objects, val_data.object_mask, val_data.queries, val_data.step_mask
+                    )
                 ade, row["val_ndq"] = position_metrics(pv, val_data)
                 row["val_ade_mm"] = ade * scale
             score = row["val_ade_mm"] if row["val_ade_mm"] is not None else total / n
@@ -339,16 +427,20 @@ class TPTransformer(TrajectoryModel):
             row["time_s"] = state.elapsed_s
             state.history.append(row)
             stop = state.bad_epochs >= p.patience or (
-                p.time_budget_s is not None and state.elapsed_s >= p.time_budget_s)
-            if ckpt is not None and (state.epoch % p.checkpoint_every == 0 or stop
-                                     or state.epoch == p.max_epochs):
+                p.time_budget_s is not None and state.elapsed_s >= p.time_budget_s
+            )
+            if ckpt is not None and (
+                state.epoch % p.checkpoint_every == 0 or stop or state.epoch == p.max_epochs
+            ):
                 save_checkpoint(ckpt, net, best, opt, shuffle, state, run_id)
             if ctx.live is not None:
                 self._log(ctx.live, row)
             bar.update(1)
-            bar.set_postfix(loss=f"{total / n:.4f}", val_ade=(
-                "-" if row["val_ade_mm"] is None else f"{row['val_ade_mm']:.2f}mm"),
-                best=f"{state.best_epoch}")
+            bar.set_postfix(
+                loss=f"{total / n:.4f}",
+                val_ade=("-" if row["val_ade_mm"] is None else f"{row['val_ade_mm']:.2f}mm"),
+                best=f"{state.best_epoch}",
+            )
             if ctx.on_epoch_end is not None:
                 ctx.on_epoch_end(state.epoch)
         bar.close()
@@ -367,10 +459,13 @@ class TPTransformer(TrajectoryModel):
             return self._predict_chunk(request)
         frames = []
         for start in range(0, len(request), PREDICT_CHUNK):
-            part = request.select(request.demo_ids[start:start + PREDICT_CHUNK])
+            part = request.select(request.demo_ids[start : start + PREDICT_CHUNK])
             frames.append(self._predict_chunk(part))
-        return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(
-            columns=["demo_id", "step", "t", *POSE])
+        return (
+            pd.concat(frames, ignore_index=True)
+            if frames
+            else pd.DataFrame(columns=["demo_id", "step", "t", *POSE])
+        )
 
     def _predict_chunk(self, request: DemoSet) -> pd.DataFrame:
         b = encode(request, self.vocab_)
@@ -391,8 +486,14 @@ class TPTransformer(TrajectoryModel):
         weights = {k: v.detach().contiguous() for k, v in self.net_.state_dict().items()}
         with io.atomic_path(directory / "weights.safetensors", ".safetensors") as tmp:
             save_file(weights, str(tmp))
-        io.write_json({"vocabulary": self.vocab_.to_json(), "network": self.net_.cfg.to_json(),
-                       "history": self.history_}, directory / "model.json")
+        io.write_json(
+            {
+                "vocabulary": self.vocab_.to_json(),
+                "network": self.net_.cfg.to_json(),
+                "history": self.history_,
+            },
+            directory / "model.json",
+        )
 
     def _load_state(self, directory: Path) -> None:
         meta = io.read_json(directory / "model.json")
