@@ -56,6 +56,7 @@ augment:
   copies: 10
   angle_min_deg: 0.0
   angle_max_deg: 360.0
+  pivot: random_step  # or start: copies keep the demo's start position
   seed: 0
 
 # Pose-level import (not in the default DAG; `python -m stages.import_poses`): a dataset whose

@@ -34,6 +34,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -42,7 +43,7 @@ import torch
 
 from schemas.params.transformer import TransformerParams
 from tptraj import io
-from tptraj.data import DemoSet
+from tptraj.data import POSE, DemoSet
 from tptraj.models.transformer import TPTransformer, count_parameters
 from tptraj.models.transformer.policy import encode
 from tptraj.prep.normalise import NormStats, fit_stats
@@ -93,24 +94,58 @@ def train_preset(
     return model, model.history_
 
 
+def _median_ms(fn: Callable[[], object], repeats: int = 50) -> float:
+    for _ in range(3):
+        fn()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return 1e3 * float(np.median(times))
+
+
 def latency(model: TPTransformer, val: DemoSet, n_batch: int) -> dict[str, float]:
+    """Inference speed of a fitted model on the validation scenes (world units in and out).
+
+    single_*: one trajectory — through `predict` (tables), through `predict_arrays` (the
+    array fast path) and the network's forward alone; batched_*: n_batch scenes of one task,
+    through `predict_arrays` in float32 and bfloat16, and through `predict` (tables, tasks
+    mixed); bf16_max_dev_mm: the largest position difference bfloat16 makes on that batch.
+    """
     world = val.to_world().without_trajectories()
     one = world.select(world.demo_ids[:1])
-    for _ in range(3):
-        model.predict(one)
-    times = []
-    for _ in range(30):
-        t0 = time.perf_counter()
-        model.predict(one)
-        times.append(time.perf_counter() - t0)
+    first = one.index.iloc[0]
+    scene = one.scenes[one.scenes["demo_id"] == first["demo_id"]]
+    poses = scene[POSE].to_numpy(np.float64)  # (O, 7)
+    types = list(scene["object_type"])
+    task, steps = str(first["task"]), int(first["n_steps"])
     b = encode(one.to_normalised(model.stats_), model.vocab_)  # type: ignore[arg-type]
-    net_times = []
-    with torch.inference_mode():
-        for _ in range(30):
-            t0 = time.perf_counter()
-            model.net_(b.objects, b.object_mask, b.queries, b.step_mask)
-            net_times.append(time.perf_counter() - t0)
-    # a large request: the validation scenes repeated under new ids
+
+    def network() -> object:
+        with torch.inference_mode():
+            return model.net_(b.objects, b.object_mask, b.queries, b.step_mask)
+
+    out = {
+        "single_predict_ms": _median_ms(lambda: model.predict(one)),
+        "single_arrays_ms": _median_ms(lambda: model.predict_arrays(poses, types, task, steps)),
+        "single_network_ms": _median_ms(network),
+        "steps": steps,
+        "batched_n": n_batch,
+    }
+    # a batch of new arrangements: the first scene's objects moved by up to ±50 mm in x, y
+    rng = np.random.default_rng(0)
+    batch = np.repeat(poses[None], n_batch, axis=0)
+    batch[..., :2] += rng.uniform(-50.0, 50.0, (n_batch, len(types), 2))
+    results = {}
+    for precision in ("float32", "bfloat16"):
+        model.predict_arrays(batch[:256], types, task, steps, precision=precision)  # warm-up
+        t0 = time.perf_counter()
+        results[precision] = model.predict_arrays(batch, types, task, steps, precision=precision)
+        out[f"batched_{precision}_traj_per_s"] = n_batch / (time.perf_counter() - t0)
+    dev = np.linalg.norm(results["bfloat16"][..., :3] - results["float32"][..., :3], axis=-1)
+    out["bf16_max_dev_mm"] = float(dev.max())
+    # through the tables: the validation scenes repeated under new ids
     reps = int(np.ceil(n_batch / len(world)))
     index = pd.concat(
         [world.index.assign(demo_id=world.index["demo_id"] + f"_{r}") for r in range(reps)],
@@ -124,13 +159,8 @@ def latency(model: TPTransformer, val: DemoSet, n_batch: int) -> dict[str, float
     big = DemoSet(index, scenes)
     t0 = time.perf_counter()
     model.predict(big)
-    batched = time.perf_counter() - t0
-    return {
-        "single_predict_ms": 1e3 * float(np.median(times)),
-        "single_network_ms": 1e3 * float(np.median(net_times)),
-        "batched_traj_per_s": n_batch / batched,
-        "batched_n": n_batch,
-    }
+    out["batched_predict_traj_per_s"] = n_batch / (time.perf_counter() - t0)
+    return out
 
 
 def first_time_below(history: list[dict[str, float | None]], target: float) -> float | None:
@@ -155,7 +185,10 @@ def main() -> None:
         args.budget_default, args.budget_thesis = 30.0, 60.0
     torch.set_num_threads(args.threads)
     train, val, source = load_data(args)
-    print(f"data: {source}; {len(train)} train / {len(val)} val demos; {args.threads} threads")
+    print(
+        f"data: {source}; {len(train)} train / {len(val)} val demos; {args.threads} threads",
+        flush=True,
+    )
 
     results: dict[str, dict[str, object]] = {}
     curves = {}
@@ -173,7 +206,11 @@ def main() -> None:
             **lat,
         }
         curves[preset] = hist
-        print(f"{preset:8s} {results[preset]}")
+        print(f"{preset:8s} {results[preset]}", flush=True)
+        # each preset's result as soon as it exists: a later failure keeps the earlier ones
+        partial = Path(f"{args.out}.{preset}.json")
+        partial.parent.mkdir(parents=True, exist_ok=True)
+        io.write_json({"result": results[preset], "history": hist}, partial)
 
     target = float(results["thesis"]["best_val_ade_mm"])  # type: ignore[arg-type]
     reach = first_time_below(curves["default"], target)
@@ -196,14 +233,17 @@ def main() -> None:
     plot(curves, target, out.with_suffix(".png"))
     print(json.dumps({k: v for k, v in summary.items() if k != "presets"}, indent=1))
     print(
-        "\n| preset | budget s | epochs | s/epoch | best val ADE mm | 1-traj predict ms | "
-        "network ms | batched traj/s |\n|---|---|---|---|---|---|---|---|"
+        "\n| preset | params | budget s | epochs | s/epoch | best val ADE mm | 1-traj ms "
+        "predict / arrays / network | batched traj/s fp32 / bf16 / tables |\n"
+        "|---|---|---|---|---|---|---|---|"
     )
     for preset, r in results.items():
         print(
-            f"| {preset} | {r['budget_s']:.0f} | {r['epochs']} | {r['s_per_epoch']:.3f} | "
-            f"{r['best_val_ade_mm']:.2f} | {r['single_predict_ms']:.2f} | "
-            f"{r['single_network_ms']:.2f} | {r['batched_traj_per_s']:.0f} |"
+            f"| {preset} | {r['parameters']:,} | {r['budget_s']:.0f} | {r['epochs']} | "
+            f"{r['s_per_epoch']:.3f} | {r['best_val_ade_mm']:.2f} | "
+            f"{r['single_predict_ms']:.2f} / {r['single_arrays_ms']:.2f} / "
+            f"{r['single_network_ms']:.2f} | {r['batched_float32_traj_per_s']:,.0f} / "
+            f"{r['batched_bfloat16_traj_per_s']:,.0f} / {r['batched_predict_traj_per_s']:,.0f} |"
         )
 
 

@@ -13,7 +13,7 @@ from schemas.contract import validate_frame
 from schemas.demos import IndexRow, SceneRow, TrajectoryRow
 from schemas.params.prep import AugmentParams
 from tptraj.data import DemoSet
-from tptraj.geometry import axis_vector, ndq, quat_conjugate, quat_multiply
+from tptraj.geometry import axis_vector, ndq, quat_about_axis, quat_conjugate, quat_multiply
 from tptraj.prep.augment import augment_demos
 from tptraj.prep.normalise import normalise_demos
 
@@ -152,3 +152,27 @@ def test_augment_is_seeded(rng: np.random.Generator) -> None:
 def test_params_reject_an_empty_angle_range() -> None:
     with pytest.raises(ValueError, match="angle_max_deg > angle_min_deg"):
         AugmentParams(angle_min_deg=10, angle_max_deg=10)
+
+
+def test_start_pivot_keeps_the_start_pose_and_draws_the_same_angles(
+    rng: np.random.Generator,
+) -> None:
+    demos = train_demos(rng, {"a": 3})
+    up = axis_vector("y")
+    base = AugmentParams(copies=40, angle_min_deg=-30.0, angle_max_deg=30.0)
+    start = augment_demos(
+        demos, base.model_copy(update={"pivot": "start"}), "y", np.random.default_rng(5)
+    )
+    thesis = augment_demos(demos, base, "y", np.random.default_rng(5))
+    fractions, angles = recover_draws(start, up)
+    assert np.all(fractions == 0.0)
+    _, thesis_angles = recover_draws(thesis, up)
+    assert np.allclose(angles, thesis_angles, atol=1e-9)
+    arrays = Arrays(start)
+    copies = start.index[start.index["source"] == "augment"]
+    for row, angle in zip(copies.itertuples(), angles, strict=True):
+        g0, q0, _ = arrays(row.source_demo)
+        g1, q1, _ = arrays(row.demo_id)
+        assert np.abs(g1[0] - g0[0]).max() < 1e-12  # the start position does not move
+        # ... but the start orientation turns with the scene
+        assert ndq(q1[0], quat_multiply(quat_about_axis(up, angle), q0[0])) < 1e-9

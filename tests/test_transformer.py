@@ -11,7 +11,7 @@ import pytest
 import torch
 
 from schemas.params.transformer import TransformerParams
-from tptraj.data import DemoSet, trajectories_frame
+from tptraj.data import POSE, DemoSet, trajectories_frame
 from tptraj.geometry import quat_about_axis, quat_rotate, quat_slerp
 from tptraj.models.protocol import REGISTRY, FitContext
 from tptraj.models.transformer import TPTransformer, TPTransformerNet, count_parameters, policy
@@ -353,3 +353,101 @@ def test_unknown_object_type_is_a_clear_error() -> None:
     scenes.loc[0, "object_type"] = "kettle"
     with pytest.raises(ValueError, match="kettle"):
         model.predict(DemoSet(val.index, scenes, None, val.stats))
+
+
+# --- the array fast path ---------------------------------------------------------------------
+
+
+def test_array_fast_path_matches_predict_and_the_full_forward() -> None:
+    train, val = normalised_sets(3, 2)
+    model = tiny_model(causal=True).fit(train, val, np.random.default_rng(4))
+    world = val.to_world().without_trajectories()
+    tables = model.predict(world)
+    for task, group in world.index.groupby("task"):
+        ids = list(group["demo_id"])
+        scenes = [world.scenes[world.scenes["demo_id"] == d] for d in ids]
+        poses = np.stack([s[POSE].to_numpy(np.float64) for s in scenes])  # (N, O, 7)
+        types = list(scenes[0]["object_type"])
+        steps = int(group["n_steps"].iloc[0])
+        batch = model.predict_arrays(poses, types, str(task), steps)
+        assert batch.shape == (len(ids), steps, 7)
+        for i, d in enumerate(ids):
+            expected = tables[tables["demo_id"] == d].sort_values("step")[POSE].to_numpy()
+            assert np.abs(batch[i] - expected).max() < 1e-4  # mm
+            single = model.predict_arrays(poses[i], types, str(task))  # the task's length
+            assert np.abs(single - batch[i]).max() < 1e-4
+        # object order is free in the fast path too
+        flipped = model.predict_arrays(poses[:, ::-1], types[::-1], str(task), steps)
+        assert np.abs(flipped - batch).max() < 1e-3
+        # bfloat16 stays close (relative to the workspace scale)
+        bf16 = model.predict_arrays(poses, types, str(task), steps, precision="bfloat16")
+        assert model.stats_ is not None
+        assert np.abs(bf16[..., :3] - batch[..., :3]).max() < 0.05 * model.stats_.scale
+    # the cached first decoder block gives what the network's own forward gives
+    b = encode(val, model.vocab_)
+    with torch.inference_mode():
+        full = model.net_(b.objects, b.object_mask, b.queries, b.step_mask).double().numpy()
+    fast = model._infer(b.objects, b.object_mask, b.task_cols.numpy(), b.step_mask.sum(1).numpy())
+    mask = b.step_mask.numpy()
+    assert np.abs(fast[mask] - full[mask]).max() < 1e-5
+    assert np.all(fast[~mask] == 0.0)
+
+
+def test_array_fast_path_rejects_bad_input_by_name() -> None:
+    train, val = normalised_sets(2, 1)
+    model = tiny_model(max_epochs=1).fit(train, val, np.random.default_rng(0))
+    world = val.to_world()
+    first = world.index.iloc[0]
+    scene = world.scenes[world.scenes["demo_id"] == first["demo_id"]]
+    poses, types, task = scene[POSE].to_numpy(np.float64), list(scene["object_type"]), first["task"]
+    with pytest.raises(ValueError, match=r"poses: expected shape \(N, 2, 7\)"):
+        model.predict_arrays(poses[:, :3], types, task)
+    with pytest.raises(ValueError, match=r"object_types\[1\].*kettle"):
+        model.predict_arrays(poses, [types[0], "kettle"], task)
+    with pytest.raises(ValueError, match=r"task.*juggle"):
+        model.predict_arrays(poses, types, "juggle")
+    with pytest.raises(ValueError, match="poses: expected finite"):
+        model.predict_arrays(np.where(np.eye(2, 7, dtype=bool), np.nan, poses), types, task)
+    with pytest.raises(ValueError, match="n_steps: expected ≥ 1"):
+        model.predict_arrays(poses, types, task, n_steps=0)
+    with pytest.raises(ValueError, match="precision"):
+        model.predict_arrays(poses, types, task, precision="float16")  # type: ignore[arg-type]
+
+
+def test_offset_from_mean_starts_at_the_training_mean_and_round_trips(tmp_path) -> None:
+    train, val = normalised_sets(3, 2)
+    # lr ≈ 0: the zero-initialised head leaves the prior alone
+    model = tiny_model(output="offset_from_mean", max_epochs=1, lr=1e-12, warmup_epochs=0)
+    model.fit(train, val, np.random.default_rng(1))
+    assert train.trajectories is not None and model.prior_ is not None
+    rows = train.trajectories.merge(train.index[["demo_id", "task"]], on="demo_id")
+    mean = rows.groupby(["task", "step"])[["x", "y", "z"]].mean()
+    pred = model.predict(val.without_trajectories()).merge(
+        val.index[["demo_id", "task"]], on="demo_id"
+    )
+    expected = mean.loc[list(zip(pred["task"], pred["step"], strict=True))].to_numpy()
+    assert np.abs(pred[["x", "y", "z"]].to_numpy() - expected).max() < 1e-5
+    # a request longer than any training demo holds the task's last mean pose
+    first = val.to_world().index.iloc[0]
+    scene = val.to_world().scenes
+    scene = scene[scene["demo_id"] == first["demo_id"]]
+    long = model.predict_arrays(
+        scene[POSE].to_numpy(), list(scene["object_type"]), first["task"], 2 * first["n_steps"]
+    )
+    assert np.abs(long[-1] - long[first["n_steps"]]).max() < 1e-4
+    model.save(tmp_path / "m")
+    loaded = TPTransformer.load(tmp_path / "m")
+    assert loaded.prior_ is not None and torch.equal(loaded.prior_, model.prior_)
+    pd.testing.assert_frame_equal(
+        model.predict(val.without_trajectories()), loaded.predict(val.without_trajectories())
+    )
+
+
+def test_a_large_batch_accumulated_in_parts_gives_the_same_update(monkeypatch) -> None:
+    train, val = normalised_sets(4, 1)
+    whole = tiny_model(batch_size=None, max_epochs=1).fit(train, val, np.random.default_rng(2))
+    monkeypatch.setattr(policy, "MICRO_BATCH", 3)  # 8 demos -> parts of 3, 3, 2
+    parts = tiny_model(batch_size=None, max_epochs=1).fit(train, val, np.random.default_rng(2))
+    w1, w2 = weights(whole), weights(parts)
+    assert all(torch.allclose(w1[k], w2[k], atol=1e-5) for k in w1)
+    assert whole.history_[-1]["train_loss"] == pytest.approx(parts.history_[-1]["train_loss"])

@@ -68,13 +68,15 @@ align:
 normalise:
   fit_on: trajectories
 
-# ±30° about the vertical (the prototype found ±30° and 0-360° within noise on validation;
-# the layout is anisotropic: a fixed jig and home pose)
+# ±30° about the vertical through a random trajectory point, chosen on validation
+# (val_sweep.py, seeds 9871-9873: 14.3 mm; 0-360°: 17.0 mm; pivot at the start: worse;
+# no augmentation: 22.7 mm on seed 9871). The layout is anisotropic: a fixed jig and home pose.
 augment:
   method: rotation
   copies: 10
   angle_min_deg: -30.0
   angle_max_deg: 30.0
+  pivot: random_step
   seed: 0
 
 train:
@@ -88,8 +90,11 @@ evaluate:
   dpi: 90
 
 models:
-  # 10 static rotation copies per demo: one epoch = 495 demos; sized for ~3.5 min per seed on 2 cores
-  tp_transformer: {preset: default, max_epochs: 40, batch_size: 32, warmup_epochs: 2, patience: 40}
+  # 10 static rotation copies per demo: one epoch = 495 demos; ~2.5 min per seed on 2 cores.
+  # output: offset_from_mean chosen on the validation demos (val_sweep.py: 14.3 mm against
+  # 16.3 mm for output: pose, seeds 9871-9873)
+  tp_transformer: {preset: default, max_epochs: 40, batch_size: 32, warmup_epochs: 2, patience: 40,
+                   output: offset_from_mean}
   tpgmm: {up_axis: z}
   kmp: {up_axis: z}
   tppromp: {up_axis: z}

@@ -71,6 +71,9 @@ class AugmentParams(ParamsSection):
     # angle drawn uniformly in [angle_min_deg, angle_max_deg)
     angle_min_deg: float = Field(default=0.0, ge=-360, le=360)
     angle_max_deg: float = Field(default=360.0, ge=-360, le=360)
+    # the vertical axis goes through the gripper at a uniformly drawn step (thesis), or at
+    # step 0: the start pose then stays put (setups whose home pose never changes)
+    pivot: Literal["random_step", "start"] = "random_step"
     seed: int = Field(default=0, ge=0)
 
     @model_validator(mode="after")

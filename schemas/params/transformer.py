@@ -42,6 +42,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "max_epochs": 20000,
         "patience": 1000,
         "checkpoint_every": 10,
+        "output": "pose",
     },
     "default": {
         "d_model": 64,
@@ -61,6 +62,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "max_epochs": 400,
         "patience": 100,
         "checkpoint_every": 10,
+        "output": "pose",
     },
 }
 
@@ -81,6 +83,11 @@ class TransformerParams(ParamsSection):
     dropout: float = Field(default=float(_D["dropout"]), ge=0, lt=1)
     # False: every step attends to every step (the thesis decodes all steps at once)
     causal: bool = bool(_D["causal"])
+    # "pose": the head outputs the pose (thesis). "offset_from_mean": the head's output is
+    # added to the per-task, per-step mean pose of the training trajectories (quaternion
+    # renormalised) and starts at zero, so training starts from the mean baseline and the
+    # network learns how the scene moves the trajectory away from it
+    output: Literal["pose", "offset_from_mean"] = "pose"
     # --- optimisation (Adam; AdamW when weight_decay > 0) ---
     lr: float = Field(default=float(_D["lr"]), gt=0)
     lr_schedule: Literal["constant", "cosine"] = "cosine"

@@ -5,7 +5,8 @@ and an angle θ uniformly from [angle_min_deg, angle_max_deg) (default the full 
 then rotate the whole scene — every gripper position and orientation, every object position
 and orientation — by θ about the vertical axis (`scene.up_axis`, signed) through the
 gripper's position at step p:  x' = R (x − p) + p,  q' = q_R ⊗ q.  Orientations that are not
-known (`has_orientation` false, identity quaternions) stay identity.
+known (`has_orientation` false, identity quaternions) stay identity. With `pivot: start`, p
+is always step 0, so every copy starts where its demo started (a fixed home position).
 
 Augmentation runs on the normalised data. Normalisation is isotropic (one scale for x, y,
 z), so it maps world space to normalised space by a similarity: a rotation about the
@@ -86,6 +87,8 @@ def augment_demos(
             (int(rng.integers(0, len(traj))), float(rng.uniform(lo, hi)))
             for _ in range(params.copies)
         ]
+        if params.pivot == "start":  # same draws (so the angles match), pivot at step 0
+            draws = [(0, angle) for _, angle in draws]
         steps = np.array([d[0] for d in draws])
         q_rot = quat_about_axis(up, np.array([d[1] for d in draws]))  # (C, 4)
         pivots = traj[POSITION].to_numpy(np.float64)[steps]  # (C, 3)

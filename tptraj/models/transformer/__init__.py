@@ -5,5 +5,4 @@ from tptraj.models.transformer.configuration import NetworkConfig, Vocabulary
 from tptraj.models.transformer.modeling import TPTransformerNet, count_parameters
 from tptraj.models.transformer.policy import TPTransformer
 
-__all__ = ["NetworkConfig", "TPTransformer", "TPTransformerNet", "Vocabulary",
-           "count_parameters"]
+__all__ = ["NetworkConfig", "TPTransformer", "TPTransformerNet", "Vocabulary", "count_parameters"]

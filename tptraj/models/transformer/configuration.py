@@ -31,14 +31,29 @@ class Vocabulary:
     tasks: tuple[str, ...]
     max_steps: int  # the longest task length in training (T_max)
     rate_hz: float  # the recording rate, for the `t` column of predictions
+    # each task's most common training length: what a prediction without `n_steps` gets
+    task_steps: tuple[int, ...] = ()
 
     @classmethod
-    def from_data(cls, object_types: list[str], tasks: list[str], max_steps: int,
-                  rate_hz: float) -> Vocabulary:
+    def from_data(
+        cls,
+        object_types: list[str],
+        tasks: list[str],
+        max_steps: int,
+        rate_hz: float,
+        task_steps: dict[str, int] | None = None,
+    ) -> Vocabulary:
         if GRIPPER in object_types:
             raise ValueError(f"scenes.object_type: {GRIPPER!r} is reserved for the gripper token")
-        return cls(object_types=(GRIPPER, *sorted(set(object_types))),
-                   tasks=tuple(sorted(set(tasks))), max_steps=max_steps, rate_hz=rate_hz)
+        ordered = tuple(sorted(set(tasks)))
+        steps = tuple((task_steps or {}).get(t, max_steps) for t in ordered)
+        return cls(
+            object_types=(GRIPPER, *sorted(set(object_types))),
+            tasks=ordered,
+            max_steps=max_steps,
+            rate_hz=rate_hz,
+            task_steps=steps,
+        )
 
     @property
     def token_width(self) -> int:
@@ -46,24 +61,40 @@ class Vocabulary:
 
     def type_column(self, object_type: str, where: str) -> int:
         if object_type not in self.object_types:
-            raise ValueError(f"{where}: object_type {object_type!r} was not in the training "
-                             f"data; known: {list(self.object_types[1:])}")
+            raise ValueError(
+                f"{where}: object_type {object_type!r} was not in the training "
+                f"data; known: {list(self.object_types[1:])}"
+            )
         return POSE_WIDTH + self.object_types.index(object_type)
 
     def task_column(self, task: str, where: str) -> int:
         if task not in self.tasks:
-            raise ValueError(f"{where}: task {task!r} was not in the training data; "
-                             f"known: {list(self.tasks)}")
+            raise ValueError(
+                f"{where}: task {task!r} was not in the training data; known: {list(self.tasks)}"
+            )
         return POSE_WIDTH + len(self.object_types) + self.tasks.index(task)
 
+    def steps_of(self, task: str) -> int:
+        return self.task_steps[self.tasks.index(task)] if self.task_steps else self.max_steps
+
     def to_json(self) -> dict[str, Any]:
-        return {"object_types": list(self.object_types), "tasks": list(self.tasks),
-                "max_steps": self.max_steps, "rate_hz": self.rate_hz}
+        return {
+            "object_types": list(self.object_types),
+            "tasks": list(self.tasks),
+            "max_steps": self.max_steps,
+            "rate_hz": self.rate_hz,
+            "task_steps": list(self.task_steps),
+        }
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> Vocabulary:
-        return cls(object_types=tuple(data["object_types"]), tasks=tuple(data["tasks"]),
-                   max_steps=int(data["max_steps"]), rate_hz=float(data["rate_hz"]))
+        return cls(
+            object_types=tuple(data["object_types"]),
+            tasks=tuple(data["tasks"]),
+            max_steps=int(data["max_steps"]),
+            rate_hz=float(data["rate_hz"]),
+            task_steps=tuple(int(n) for n in data.get("task_steps", ())),
+        )
 
 
 @dataclass(frozen=True)
@@ -79,10 +110,16 @@ class NetworkConfig:
 
     @classmethod
     def from_params(cls, params: TransformerParams, vocabulary: Vocabulary) -> NetworkConfig:
-        return cls(token_width=vocabulary.token_width, d_model=params.d_model,
-                   n_heads=params.n_heads, n_encoder_layers=params.n_encoder_layers,
-                   n_decoder_layers=params.n_decoder_layers, d_ff=params.d_ff,
-                   dropout=params.dropout, causal=params.causal)
+        return cls(
+            token_width=vocabulary.token_width,
+            d_model=params.d_model,
+            n_heads=params.n_heads,
+            n_encoder_layers=params.n_encoder_layers,
+            n_decoder_layers=params.n_decoder_layers,
+            d_ff=params.d_ff,
+            dropout=params.dropout,
+            causal=params.causal,
+        )
 
     def to_json(self) -> dict[str, Any]:
         return asdict(self)

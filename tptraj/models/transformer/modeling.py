@@ -26,8 +26,9 @@ from tptraj.models.transformer.configuration import NetworkConfig
 def sinusoidal_encoding(n_steps: int, d_model: int) -> torch.Tensor:
     """Eq. 3.6: pe[pos, 2i] = sin(pos / 10000^(2i/d)), pe[pos, 2i+1] = cos(same). (T, D)"""
     pos = torch.arange(n_steps, dtype=torch.float32)[:, None]  # (T, 1)
-    rate = torch.exp(torch.arange(0, d_model, 2, dtype=torch.float32)
-                     * (-math.log(10000.0) / d_model))  # (D/2,)
+    rate = torch.exp(
+        torch.arange(0, d_model, 2, dtype=torch.float32) * (-math.log(10000.0) / d_model)
+    )  # (D/2,)
     pe = torch.zeros(n_steps, d_model)
     pe[:, 0::2] = torch.sin(pos * rate)
     pe[:, 1::2] = torch.cos(pos * rate)
@@ -46,9 +47,11 @@ class Attention(nn.Module):
         self.proj = nn.Linear(d_model, d_model)
         self.dropout = dropout
 
-    def forward(self, x: torch.Tensor, context: torch.Tensor,
-                allowed: torch.Tensor) -> torch.Tensor:
-        # x (B, Tq, D), context (B, Tk, D), allowed (B, 1 | Tq, Tk) bool
+    def forward(
+        self, x: torch.Tensor, context: torch.Tensor, allowed: torch.Tensor | None
+    ) -> torch.Tensor:
+        # x (B, Tq, D), context (B, Tk, D), allowed (B, 1 | Tq, Tk) bool or None (all allowed:
+        # lets scaled_dot_product_attention take its fused path)
         b, tq, d = x.shape
         tk = context.shape[1]
         h = self.n_heads
@@ -56,8 +59,10 @@ class Attention(nn.Module):
         k, v = self.kv(context).split(d, dim=2)
         k = k.view(b, tk, h, d // h).transpose(1, 2)  # (B, H, Tk, Dh)
         v = v.view(b, tk, h, d // h).transpose(1, 2)  # (B, H, Tk, Dh)
-        y = F.scaled_dot_product_attention(q, k, v, attn_mask=allowed[:, None],
-                                           dropout_p=self.dropout if self.training else 0.0)
+        mask = None if allowed is None else allowed[:, None]  # (B, 1, 1 | Tq, Tk)
+        y = F.scaled_dot_product_attention(
+            q, k, v, attn_mask=mask, dropout_p=self.dropout if self.training else 0.0
+        )
         return self.proj(y.transpose(1, 2).reshape(b, tq, d))  # (B, Tq, D)
 
 
@@ -98,10 +103,23 @@ class DecoderLayer(nn.Module):
         self.norm3 = nn.LayerNorm(cfg.d_model)
         self.drop = nn.Dropout(cfg.dropout)
 
-    def forward(self, x: torch.Tensor, memory: torch.Tensor, self_allowed: torch.Tensor,
-                memory_allowed: torch.Tensor) -> torch.Tensor:
-        # x (B, T, D), memory (B, O, D), self_allowed (B, T | 1, T), memory_allowed (B, 1, O)
-        x = self.norm1(x + self.drop(self.self_attn(x, x, self_allowed)))
+    def forward(
+        self,
+        x: torch.Tensor,
+        memory: torch.Tensor,
+        self_allowed: torch.Tensor | None,
+        memory_allowed: torch.Tensor,
+    ) -> torch.Tensor:
+        # x (B, T, D), memory (B, O, D), self_allowed (B, T | 1, T) or None (all steps real),
+        # memory_allowed (B, 1, O)
+        return self.scene_block(self.self_block(x, self_allowed), memory, memory_allowed)
+
+    def self_block(self, x: torch.Tensor, self_allowed: torch.Tensor | None) -> torch.Tensor:
+        return self.norm1(x + self.drop(self.self_attn(x, x, self_allowed)))  # (B, T, D)
+
+    def scene_block(
+        self, x: torch.Tensor, memory: torch.Tensor, memory_allowed: torch.Tensor
+    ) -> torch.Tensor:
         x = self.norm2(x + self.drop(self.cross_attn(x, memory, memory_allowed)))
         return self.norm3(x + self.drop(self.ff(x)))  # (B, T, D)
 
@@ -120,29 +138,81 @@ class TPTransformerNet(nn.Module):
         self.drop = nn.Dropout(cfg.dropout)
         self.head = nn.Linear(cfg.d_model, 7)
 
-    def forward(self, objects: torch.Tensor, object_mask: torch.Tensor, queries: torch.Tensor,
-                step_mask: torch.Tensor) -> torch.Tensor:
-        # objects (B, O, F), object_mask (B, O), queries (B, T, F), step_mask (B, T)
-        _, t, f = queries.shape
-        assert objects.shape[2] == f == self.cfg.token_width, \
-            f"token width: objects {objects.shape[2]}, queries {f}, expected {self.cfg.token_width}"
+    def forward(
+        self,
+        objects: torch.Tensor,
+        object_mask: torch.Tensor,
+        queries: torch.Tensor,
+        step_mask: torch.Tensor,
+        prior: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        # objects (B, O, F), object_mask (B, O), queries (B, T, F), step_mask (B, T);
+        # prior (B | 1, T, 7): a pose the head's output is added to (before q is normalised)
+        assert objects.shape[2] == queries.shape[2] == self.cfg.token_width, (
+            f"token width: objects {objects.shape[2]}, queries {queries.shape[2]}, "
+            f"expected {self.cfg.token_width}"
+        )
+        memory, object_allowed = self.encode_scene(objects, object_mask)
+        step_allowed = self.step_attention(step_mask)
+        x = self.first_decoder_layer.self_block(self.decoder_input(queries), step_allowed)
+        return self.decode(x, step_allowed, memory, object_allowed, prior)
+
+    @property
+    def first_decoder_layer(self) -> DecoderLayer:
+        layer = self.decoder[0]
+        assert isinstance(layer, DecoderLayer)
+        return layer
+
+    # The three parts of forward. Only `encode_scene` and `decode` see the scene: the decoder's
+    # input and its first self-attention block depend on the task and the length alone, so
+    # inference computes them once per (task, length) and broadcasts them over a batch.
+
+    def encode_scene(
+        self, objects: torch.Tensor, object_mask: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        # objects (B, O, F), object_mask (B, O) -> memory (B, O, D), object_allowed (B, 1, O)
         assert bool(object_mask.any(dim=1).all()), "every scene needs at least one real object"
-        object_allowed = object_mask[:, None, :]  # (B, 1, O)
-        step_allowed = step_mask[:, None, :]  # (B, 1, T)
-        if self.cfg.causal:
-            past = torch.ones(t, t, dtype=torch.bool, device=queries.device).tril()
-            step_allowed = step_allowed & past[None]  # (B, T, T)
-        memory = self.embed(objects)  # (B, O, D) — no positional encoding: order-invariant
+        object_allowed = object_mask[:, None, :]
+        memory = self.embed(objects)  # no positional encoding: order-invariant
         for layer in self.encoder:
             memory = layer(memory, object_allowed)
-        memory = self.encoder_norm(memory)
-        pe = sinusoidal_encoding(t, self.cfg.d_model).to(queries.device)  # (T, D)
-        x = self.drop(self.embed(queries) + pe[None])  # (B, T, D)
-        for dec in self.decoder:
+        return self.encoder_norm(memory), object_allowed
+
+    def step_attention(self, step_mask: torch.Tensor) -> torch.Tensor | None:
+        """(B, 1 | T, T) allowed self-attention between steps; None when every step is real
+        and attention is bidirectional (the fused attention kernel then applies)."""
+        t = step_mask.shape[1]
+        allowed: torch.Tensor | None = None if bool(step_mask.all()) else step_mask[:, None, :]
+        if self.cfg.causal:
+            past = torch.ones(t, t, dtype=torch.bool, device=step_mask.device).tril()[None]
+            allowed = past if allowed is None else allowed & past  # (B | 1, T, T)
+        return allowed
+
+    def decoder_input(self, queries: torch.Tensor) -> torch.Tensor:
+        # queries (B, T, F) -> (B, T, D): the shared embedding plus the sinusoidal encoding
+        x = self.embed(queries)
+        pe = sinusoidal_encoding(queries.shape[1], self.cfg.d_model).to(x.device, x.dtype)
+        return self.drop(x + pe[None])
+
+    def decode(
+        self,
+        x: torch.Tensor,
+        step_allowed: torch.Tensor | None,
+        memory: torch.Tensor,
+        object_allowed: torch.Tensor,
+        prior: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        # x (B | 1, T, D) after the first decoder layer's self-attention block -> (B, T, 7)
+        x = self.first_decoder_layer.scene_block(
+            x.expand(memory.shape[0], -1, -1), memory, object_allowed
+        )
+        for dec in self.decoder[1:]:
             x = dec(x, memory, step_allowed, object_allowed)
-        out = self.head(self.decoder_norm(x))  # (B, T, 7)
+        out = self.head(self.decoder_norm(x))
+        if prior is not None:
+            out = out + prior
         q = F.normalize(out[..., 3:], dim=-1, eps=1e-8)
-        return torch.cat([out[..., :3], q], dim=-1)  # (B, T, 7)
+        return torch.cat([out[..., :3], q], dim=-1)
 
 
 def count_parameters(module: nn.Module) -> int:

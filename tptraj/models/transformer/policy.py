@@ -10,23 +10,27 @@ is written as the identity (the artifact convention for "unknown"); objects whos
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import json
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import pandas as pd
 import torch
+from pydantic import BaseModel
 from safetensors.torch import load_file, save_file
 from tqdm import tqdm
 
 from schemas.params.transformer import TransformerParams
 from tptraj import io
 from tptraj.data import POSE, DemoSet
+from tptraj.geometry import quat_mean_grouped
 from tptraj.models.protocol import TrajectoryModel, register
 from tptraj.models.transformer.configuration import (
     GRIPPER,
@@ -36,7 +40,13 @@ from tptraj.models.transformer.configuration import (
 )
 from tptraj.models.transformer.modeling import TPTransformerNet
 
-PREDICT_CHUNK = 4096  # demos per forward pass at inference
+Precision = Literal["float32", "bfloat16"]
+MICRO_BATCH = 64  # demos per forward/backward pass in training
+PRIOR_KEY = "output_prior"  # the mean-pose prior's name in weights.safetensors
+# demos per forward pass at inference: small enough that a layer's activations stay in cache
+# (measured on 2 cores, d_model 64, 150 steps: 32 → 2,400 traj/s, 512 → 1,660 in float32;
+# bfloat16 peaks at 128, 3,500 traj/s)
+PREDICT_CHUNK: dict[str, int] = {"float32": 32, "bfloat16": 128}
 
 
 # --- tensors from DemoSets ---------------------------------------------------------------
@@ -53,6 +63,7 @@ class Batch:
     step_mask: torch.Tensor  # (N, T) bool, True = real step
     orientation: torch.Tensor  # (N,) bool, the gripper's quaternion is known
     targets: torch.Tensor | None  # (N, T, 7) normalised poses, zero where padded
+    task_cols: torch.Tensor  # (N,) int64, the token column of each demo's task
 
     def __len__(self) -> int:
         return len(self.demo_ids)
@@ -67,6 +78,7 @@ class Batch:
             self.step_mask[idx],
             self.orientation[idx],
             None if self.targets is None else self.targets[idx],
+            self.task_cols[idx],
         )
 
 
@@ -76,12 +88,45 @@ def vocabulary_of(train: DemoSet) -> Vocabulary:
     dt = np.diff(t["t"].to_numpy(np.float64))
     dt = dt[dt > 0]
     rate = 1.0 / float(np.median(dt)) if len(dt) else 12.5
+    steps = train.index.groupby("task")["n_steps"].agg(lambda n: int(n.mode().max()))
     return Vocabulary.from_data(
         list(train.scenes["object_type"].unique()),
         list(train.index["task"].unique()),
         int(train.index["n_steps"].max()),
         rate,
+        {str(task): int(n) for task, n in steps.items()},
     )
+
+
+def object_tokens(
+    poses: np.ndarray,
+    known: np.ndarray,
+    type_cols: np.ndarray,
+    task_cols: np.ndarray,
+    mask: np.ndarray,
+    width: int,
+) -> np.ndarray:
+    """(N, O, F) object tokens [p, q | one-hot type | one-hot task]; padded slots stay zero.
+
+    poses (N, O, 7) normalised [x, y, z, qx, qy, qz, qw]; known (N, O) bool — False zeroes
+    the quaternion slot (orientation unknown); type_cols (N, O) and task_cols (N,) int token
+    columns; mask (N, O) bool, True = a real object.
+    """
+    tokens = np.zeros((*mask.shape, width), np.float32)
+    demo, slot = np.nonzero(mask)
+    tokens[demo, slot, :3] = poses[demo, slot, :3]
+    tokens[demo, slot, 3:7] = poses[demo, slot, 3:7] * known[demo, slot, None]
+    tokens[demo, slot, type_cols[demo, slot]] = 1.0
+    tokens[demo, slot, task_cols[demo]] = 1.0
+    return tokens
+
+
+def query_tokens(vocab: Vocabulary, task_cols: np.ndarray, n_steps: int) -> np.ndarray:
+    """(N, T, F) decoder tokens: the gripper's type and the task, zero pose, at every step."""
+    queries = np.zeros((len(task_cols), n_steps, vocab.token_width), np.float32)
+    queries[:, :, POSE_WIDTH + vocab.object_types.index(GRIPPER)] = 1.0
+    queries[np.arange(len(task_cols)), :, task_cols] = 1.0
+    return queries
 
 
 def encode(demos: DemoSet, vocab: Vocabulary) -> Batch:
@@ -101,31 +146,27 @@ def encode(demos: DemoSet, vocab: Vocabulary) -> Batch:
     keep = ~pd.isna(demo_row)
     scenes, demo_row = scenes[keep], demo_row[keep].astype(np.int64)
     slot = scenes.groupby("demo_id", sort=False).cumcount().to_numpy(np.int64)
-    width = vocab.token_width
     n_obj = int(slot.max()) + 1 if len(slot) else 1
-    objects = np.zeros((n, n_obj, width), np.float32)
-    mask = np.zeros((n, n_obj), bool)
-    objects[demo_row, slot, :3] = scenes[["x", "y", "z"]].to_numpy(np.float64)
-    known = scenes["has_orientation"].to_numpy(bool)[:, None]
-    objects[demo_row, slot, 3:7] = scenes[["qx", "qy", "qz", "qw"]].to_numpy(np.float64) * known
-    types = [
+    poses = np.zeros((n, n_obj, 7))
+    poses[demo_row, slot] = scenes[POSE].to_numpy(np.float64)
+    known = np.zeros((n, n_obj), bool)
+    known[demo_row, slot] = scenes["has_orientation"].to_numpy(bool)
+    type_cols = np.zeros((n, n_obj), np.int64)
+    type_cols[demo_row, slot] = [
         vocab.type_column(o, f"scenes: demo {d!r}, individual {ind!r}")
         for d, ind, o in zip(
             scenes["demo_id"], scenes["individual"], scenes["object_type"], strict=True
         )
     ]
-    objects[demo_row, slot, np.asarray(types, np.int64)] = 1.0
-    objects[demo_row, slot, task_col[demo_row]] = 1.0
+    mask = np.zeros((n, n_obj), bool)
     mask[demo_row, slot] = True
     empty = np.flatnonzero(~mask.any(axis=1))
     if len(empty):
         raise ValueError(f"scenes: demo {index['demo_id'][empty[0]]!r} has no objects")
+    objects = object_tokens(poses, known, type_cols, task_col, mask, vocab.token_width)
 
     steps = index["n_steps"].to_numpy(np.int64)
     t_max = int(steps.max())
-    queries = np.zeros((n, t_max, width), np.float32)
-    queries[:, :, POSE_WIDTH + vocab.object_types.index(GRIPPER)] = 1.0
-    queries[np.arange(n)[:, None], np.arange(t_max)[None, :], task_col[:, None]] = 1.0
     step_mask = np.arange(t_max)[None, :] < steps[:, None]
 
     targets = None
@@ -142,11 +183,43 @@ def encode(demos: DemoSet, vocab: Vocabulary) -> Batch:
         list(index["demo_id"]),
         torch.from_numpy(objects),
         torch.from_numpy(mask),
-        torch.from_numpy(queries),
+        torch.from_numpy(query_tokens(vocab, task_col, t_max)),
         torch.from_numpy(step_mask),
         torch.from_numpy(index["has_orientation"].to_numpy(bool, copy=True)),
         targets,
+        torch.from_numpy(task_col),
     )
+
+
+def mean_prior(data: Batch, vocab: Vocabulary) -> torch.Tensor:
+    """(n_tasks, T_max, 7) per-task, per-step mean pose of `data`'s targets (normalised):
+    positions averaged, quaternions sign-aligned and averaged (demos without orientation left
+    out; identity where no demo has one). Steps past a task's longest demo repeat its last
+    mean, so a longer request continues from where the demonstrations ended."""
+    assert data.targets is not None
+    n_tasks, t_max = len(vocab.tasks), data.step_mask.shape[1]
+    task = (data.task_cols - vocab.task_column(vocab.tasks[0], "vocabulary")).numpy()
+    targets, valid = data.targets.numpy().astype(np.float64), data.step_mask.numpy()
+    prior = np.zeros((n_tasks, t_max, 7))
+    prior[..., 6] = 1.0
+    demo, step = np.nonzero(valid)
+    label = task[demo] * t_max + step
+    counts = np.bincount(label, minlength=n_tasks * t_max)
+    sums = np.zeros((n_tasks * t_max, 3))
+    np.add.at(sums, label, targets[demo, step, :3])
+    seen = counts > 0
+    flat = prior.reshape(-1, 7)
+    flat[seen, :3] = sums[seen] / counts[seen, None]
+    with_q = data.orientation.numpy()[demo]
+    if with_q.any():
+        present, groups = np.unique(label[with_q], return_inverse=True)
+        q = targets[demo[with_q], step[with_q], 3:]
+        flat[present, 3:] = quat_mean_grouped(q, groups, len(present))
+    for k in range(n_tasks):  # repeat the last seen step
+        steps = np.flatnonzero(seen.reshape(n_tasks, t_max)[k])
+        if len(steps):
+            prior[k, steps[-1] + 1 :] = prior[k, steps[-1]]
+    return torch.from_numpy(prior.astype(np.float32))
 
 
 # --- loss and metrics --------------------------------------------------------------------
@@ -306,6 +379,12 @@ class TPTransformer(TrajectoryModel):
     trains_on_augmented = True
     config: TransformerParams
 
+    def __init__(self, config: BaseModel | None = None) -> None:
+        super().__init__(config)
+        # derived from net_ at inference (bfloat16 copy, first decoder blocks); reset on fit/load
+        self._inference_cache: dict[Any, Any] = {}
+        self.prior_: torch.Tensor | None = None  # (n_tasks, T_max, 7) for offset_from_mean
+
     def _fit(self, train: DemoSet, val: DemoSet | None, rng: np.random.Generator) -> None:
         p, ctx = self.config, self.fit_context
         vocab = vocabulary_of(train)
@@ -329,6 +408,11 @@ class TPTransformer(TrajectoryModel):
         with torch.random.fork_rng(devices=[]):  # our seeds never leak into global state
             torch.manual_seed(seed)
             net = TPTransformerNet(cfg)
+            self.prior_ = None
+            if p.output == "offset_from_mean":  # start from the mean: a zero offset
+                self.prior_ = mean_prior(data, vocab)
+                torch.nn.init.zeros_(net.head.weight)
+                torch.nn.init.zeros_(net.head.bias)
             opt_class = torch.optim.AdamW if p.weight_decay > 0 else torch.optim.Adam
             opt = opt_class(net.parameters(), lr=p.lr, weight_decay=p.weight_decay)
             shuffle = torch.Generator().manual_seed(seed ^ 0x5EED)
@@ -352,10 +436,12 @@ class TPTransformer(TrajectoryModel):
             if ctx.live is not None:  # a resumed run redraws its curves from the start
                 for row in state.history:
                     self._log(ctx.live, row)
+            self.vocab_ = vocab
             self._train_loop(net, opt, shuffle, state, best, data, val_data, scale, ckpt, run_id)
             net.load_state_dict(best)
         net.eval()
         self.net_, self.vocab_, self.history_ = net, vocab, state.history
+        self._inference_cache = {}
 
     def _train_loop(
         self,
@@ -390,16 +476,22 @@ class TPTransformer(TrajectoryModel):
             net.train()
             total = 0.0
             for idx in torch.randperm(n, generator=shuffle).split(size):
-                b = data.take(idx)
-                assert b.targets is not None
-                pred = net(b.objects, b.object_mask, b.queries, b.step_mask)
-                loss = ade_per_demo(pred, b.targets, b.step_mask, b.orientation).mean()
                 opt.zero_grad(set_to_none=True)
-                loss.backward()
+                # a batch larger than MICRO_BATCH accumulates the gradient of its mean loss
+                # over parts: the same update in bounded memory (the thesis's full batch of
+                # ~900 demos would need > 24 GB of activations at once)
+                for part in idx.split(MICRO_BATCH):
+                    b = data.take(part)
+                    assert b.targets is not None
+                    prior = self._prior_rows(b.task_cols, b.step_mask.shape[1])
+                    pred = net(b.objects, b.object_mask, b.queries, b.step_mask, prior)
+                    per_demo = ade_per_demo(pred, b.targets, b.step_mask, b.orientation)
+                    loss = per_demo.sum() / len(idx)
+                    loss.backward()
+                    total += float(loss.detach()) * len(idx)
                 if p.grad_clip is not None:
                     torch.nn.utils.clip_grad_norm_(net.parameters(), p.grad_clip)
                 opt.step()
-                total += float(loss.detach()) * len(idx)
             state.epoch += 1
             row: dict[str, float | None] = {
                 "epoch": state.epoch,
@@ -412,7 +504,11 @@ class TPTransformer(TrajectoryModel):
                 net.eval()
                 with torch.inference_mode():
                     pv = net(
-                        val_data.objects, val_data.object_mask, val_data.queries, val_data.step_mask
+                        val_data.objects,
+                        val_data.object_mask,
+                        val_data.queries,
+                        val_data.step_mask,
+                        self._prior_rows(val_data.task_cols, val_data.step_mask.shape[1]),
                     )
                 ade, row["val_ndq"] = position_metrics(pv, val_data)
                 row["val_ade_mm"] = ade * scale
@@ -455,35 +551,157 @@ class TPTransformer(TrajectoryModel):
     # --- inference and persistence ---------------------------------------------------------
 
     def _predict(self, request: DemoSet) -> pd.DataFrame:
-        if len(request) <= PREDICT_CHUNK:
-            return self._predict_chunk(request)
-        frames = []
-        for start in range(0, len(request), PREDICT_CHUNK):
-            part = request.select(request.demo_ids[start : start + PREDICT_CHUNK])
-            frames.append(self._predict_chunk(part))
-        return (
-            pd.concat(frames, ignore_index=True)
-            if frames
-            else pd.DataFrame(columns=["demo_id", "step", "t", *POSE])
-        )
-
-    def _predict_chunk(self, request: DemoSet) -> pd.DataFrame:
         b = encode(request, self.vocab_)
-        self.net_.eval()
-        with torch.inference_mode():
-            pred = self.net_(b.objects, b.object_mask, b.queries, b.step_mask)
-        pred = pred.to(torch.float64).numpy()  # (N, T, 7)
+        steps = b.step_mask.sum(1).numpy()
+        pred = self._infer(b.objects, b.object_mask, b.task_cols.numpy(), steps)  # (N, T, 7)
         pred[~b.orientation.numpy(), :, 3:] = (0.0, 0.0, 0.0, 1.0)
-        mask = b.step_mask.numpy()
-        demo_idx, step = np.nonzero(mask)
+        demo_idx, step = np.nonzero(b.step_mask.numpy())
         out = pd.DataFrame(pred[demo_idx, step], columns=POSE)
         out.insert(0, "t", step / self.vocab_.rate_hz)
         out.insert(0, "step", step.astype(np.int64))
         out.insert(0, "demo_id", np.asarray(b.demo_ids, dtype=object)[demo_idx])
         return out
 
+    def predict_arrays(
+        self,
+        poses: np.ndarray,
+        object_types: Sequence[str],
+        task: str,
+        n_steps: int | None = None,
+        has_orientation: Sequence[bool] | None = None,
+        precision: Precision = "float32",
+    ) -> np.ndarray:
+        """The fast path, without tables: gripper poses for scenes given as arrays.
+
+        poses (N, O, 7) or (O, 7): world [x, y, z (mm), qx, qy, qz, qw] of the same O objects
+        in every scene, in any order; object_types (O,): their types; task: one task for all
+        scenes; n_steps: the trajectory length (default: the task's training length);
+        has_orientation (O,): False where an object's quaternion is unknown (default: all
+        known); precision "bfloat16" runs the network in bfloat16 (faster on CPUs with AMX or
+        AVX512-BF16, ~1e-2 relative error). Returns (N, T, 7) or (T, 7) world poses.
+        """
+        self._check_fitted()
+        assert self.stats_ is not None
+        arr = np.asarray(poses, np.float64)
+        single = arr.ndim == 2
+        arr = arr[None] if single else arr
+        n_obj = len(object_types)
+        if arr.ndim != 3 or arr.shape[1:] != (n_obj, 7):
+            raise ValueError(
+                f"poses: expected shape (N, {n_obj}, 7) or ({n_obj}, 7) for {n_obj} object "
+                f"types, got {np.shape(poses)}"
+            )
+        if not np.all(np.isfinite(arr)):
+            raise ValueError("poses: expected finite values, got NaN or inf")
+        task_col = self.vocab_.task_column(task, "task")
+        length = self.vocab_.steps_of(task) if n_steps is None else int(n_steps)
+        if length < 1:
+            raise ValueError(f"n_steps: expected ≥ 1, got {n_steps}")
+        known = np.ones(n_obj, bool) if has_orientation is None else np.asarray(has_orientation)
+        if known.shape != (n_obj,):
+            raise ValueError(f"has_orientation: expected {n_obj} values, got {known.shape}")
+        n = len(arr)
+        normalised = arr.copy()
+        normalised[..., :3] = (arr[..., :3] - np.asarray(self.stats_.mean)) / self.stats_.scale
+        normalised[..., 3:] /= np.linalg.norm(arr[..., 3:], axis=-1, keepdims=True) + 1e-300
+        vocab = self.vocab_
+        cols = [vocab.type_column(o, f"object_types[{i}]") for i, o in enumerate(object_types)]
+        task_cols = np.full(n, task_col, np.int64)
+        mask = np.ones((n, n_obj), bool)
+        tokens = object_tokens(
+            normalised,
+            np.broadcast_to(known, (n, n_obj)),
+            np.broadcast_to(np.asarray(cols, np.int64), (n, n_obj)),
+            task_cols,
+            mask,
+            self.vocab_.token_width,
+        )
+        pred = self._infer(
+            torch.from_numpy(tokens),
+            torch.from_numpy(mask),
+            task_cols,
+            np.full(n, length),
+            precision,
+        )
+        pred[..., :3] = pred[..., :3] * self.stats_.scale + np.asarray(self.stats_.mean)
+        pred[..., 3:] /= np.linalg.norm(pred[..., 3:], axis=-1, keepdims=True)
+        return pred[0] if single else pred
+
+    def _infer(
+        self,
+        objects: torch.Tensor,
+        object_mask: torch.Tensor,
+        task_cols: np.ndarray,
+        steps: np.ndarray,
+        precision: Precision = "float32",
+    ) -> np.ndarray:
+        """(N, T_max, 7) float64 normalised poses, zero past each demo's length.
+
+        objects (N, O, F), object_mask (N, O); task_cols, steps (N,). Demos are decoded in
+        groups of one task and one length, so no step is padded and the scene-independent
+        first decoder block comes from the cache.
+        """
+        net = self._network(precision)
+        dtype = next(net.parameters()).dtype
+        out = np.zeros((len(steps), int(steps.max()) if len(steps) else 0, 7))
+        keys = np.stack([task_cols, steps], axis=1)
+        with torch.inference_mode():
+            for task_col, length in np.unique(keys, axis=0):
+                group = np.flatnonzero((keys[:, 0] == task_col) & (keys[:, 1] == length))
+                stream, step_allowed = self._query_stream(net, int(task_col), int(length))
+                chunk = PREDICT_CHUNK[precision]
+                for start in range(0, len(group), chunk):
+                    idx = torch.from_numpy(group[start : start + chunk])
+                    memory, allowed = net.encode_scene(objects[idx].to(dtype), object_mask[idx])
+                    prior = self._prior_rows(torch.tensor([int(task_col)]), int(length))
+                    prior = None if prior is None else prior.to(dtype)
+                    pred = net.decode(stream, step_allowed, memory, allowed, prior)  # (G, T, 7)
+                    out[idx.numpy(), :length] = pred.to(torch.float64).numpy()
+        return out
+
+    def _network(self, precision: Precision) -> TPTransformerNet:
+        if precision == "float32":
+            return self.net_
+        if precision != "bfloat16":
+            raise ValueError(f"precision: expected 'float32' or 'bfloat16', got {precision!r}")
+        if "bf16" not in self._inference_cache:
+            self._inference_cache["bf16"] = copy.deepcopy(self.net_).to(torch.bfloat16).eval()
+        net = self._inference_cache["bf16"]
+        assert isinstance(net, TPTransformerNet)
+        return net
+
+    def _query_stream(
+        self, net: TPTransformerNet, task_col: int, length: int
+    ) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """The first decoder block's output (1, T, D) for one task and length, and the step
+        attention mask, cached: they depend on neither the scene nor the batch."""
+        key = (id(net), task_col, length)
+        if key not in self._inference_cache:
+            queries = query_tokens(self.vocab_, np.array([task_col]), length)
+            dtype = next(net.parameters()).dtype
+            with torch.inference_mode():
+                step_allowed = net.step_attention(torch.ones(1, length, dtype=torch.bool))
+                x = net.decoder_input(torch.from_numpy(queries).to(dtype))
+                stream = net.first_decoder_layer.self_block(x, step_allowed)
+            self._inference_cache[key] = (stream, step_allowed)
+        cached = self._inference_cache[key]
+        assert isinstance(cached, tuple)
+        return cached
+
+    def _prior_rows(self, task_cols: torch.Tensor, length: int) -> torch.Tensor | None:
+        """(B, length, 7) mean-pose prior of each row's task (None for `output: pose`)."""
+        if self.prior_ is None:
+            return None
+        first = self.vocab_.task_column(self.vocab_.tasks[0], "vocabulary")
+        prior = self.prior_[task_cols - first]  # (B, T_max, 7)
+        if length > prior.shape[1]:  # hold the last mean pose
+            prior = torch.cat([prior, prior[:, -1:].expand(-1, length - prior.shape[1], -1)], 1)
+        return prior[:, :length]
+
     def _save_state(self, directory: Path) -> None:
         weights = {k: v.detach().contiguous() for k, v in self.net_.state_dict().items()}
+        if self.prior_ is not None:  # not a network weight: stored beside them
+            weights[PRIOR_KEY] = self.prior_.contiguous()
         with io.atomic_path(directory / "weights.safetensors", ".safetensors") as tmp:
             save_file(weights, str(tmp))
         io.write_json(
@@ -499,6 +717,9 @@ class TPTransformer(TrajectoryModel):
         meta = io.read_json(directory / "model.json")
         self.vocab_ = Vocabulary.from_json(meta["vocabulary"])
         self.net_ = TPTransformerNet(NetworkConfig(**meta["network"]))
-        self.net_.load_state_dict(load_file(str(directory / "weights.safetensors")))
+        weights = load_file(str(directory / "weights.safetensors"))
+        self.prior_ = weights.pop(PRIOR_KEY, None)
+        self.net_.load_state_dict(weights)
         self.net_.eval()
         self.history_ = meta["history"]
+        self._inference_cache = {}

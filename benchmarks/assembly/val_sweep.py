@@ -1,0 +1,111 @@
+"""Validation-only experiments for the assembly benchmark's TP-Transformer (issue 7).
+
+    python benchmarks/assembly/val_sweep.py NAME SEEDS [key=value ...]
+
+e.g. `... offset 9871,9872,9873 output=offset_from_mean aug.angle_max_deg=360`. Keys are
+fields of the `models.tp_transformer` entry, or of `augment` with an `aug.` prefix; values
+are YAML. Run from the project root after `dvc repro benchmarks/assembly/dvc.yaml` (it reads
+each seed's runs/<seed>/data/normalised and re-augments the train split itself). It trains
+on the train split, scores the validation demos only (the test demos are never read), prints
+one JSON line per seed and appends a summary line to --log.
+
+Measured 2026-12-13 (manifest n15_v3t3, seeds 9871-9873, 40 epochs, 2 cores, ~150 s per
+seed; validation ADE in mm, mean over the three sub-tasks, then over the seeds):
+
+| variant                                               | val ADE mm         | val NDQ |
+|-------------------------------------------------------|--------------------|---------|
+| output: pose, ±30°, random pivot (the previous run)   | 16.29              | 0.060   |
+| offset_from_mean, ±30°, random pivot (chosen)         | 14.33              | 0.056   |
+| offset_from_mean, ±30°, pivot: start                  | 18.09 (seed 9871)  | 0.062   |
+| offset_from_mean, 0-360°, random pivot                | 16.97              | 0.082   |
+| offset_from_mean, no augmentation, 440 epochs         | 22.71 (seed 9871)  | 0.053   |
+
+Variants with one seed were stopped after it: on seed 9871 the chosen variant gave 15.12.
+"The previous run" is the best validation ADE logged by DVCLive for those three seeds in the
+committed 5-seed run (output: pose).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+import yaml
+
+from schemas.params.prep import AugmentParams
+from schemas.params.transformer import TransformerParams
+from tptraj import io
+from tptraj.data import DemoSet
+from tptraj.models.transformer import TPTransformer
+from tptraj.prep.augment import augment_demos
+from tptraj.prep.normalise import NormStats
+
+HERE = Path(__file__).resolve().parent
+
+
+def val_scores(model: TPTransformer, val: DemoSet) -> dict[str, float]:
+    """Validation ADE in mm per sub-task (mean over its demos), from normalised demos."""
+    assert val.trajectories is not None and val.stats is not None
+    pred = model.predict(val.without_trajectories())
+    both = pred.merge(val.trajectories, on=["demo_id", "step"], suffixes=("", "_true"))
+    both = both.merge(val.index[["demo_id", "task"]], on="demo_id")
+    xyz = ["x", "y", "z"]
+    err = np.linalg.norm(both[xyz].to_numpy() - both[[f"{c}_true" for c in xyz]].to_numpy(), axis=1)
+    both["err_mm"] = err * val.stats.scale
+    per_task = both.groupby(["task", "demo_id"])["err_mm"].mean().groupby("task").mean()
+    return {str(k): float(v) for k, v in per_task.items()}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("name")
+    ap.add_argument("seeds", help="comma-separated seeds of the manifest's runs")
+    ap.add_argument("overrides", nargs="*", help="key=value (aug.key=value for augment)")
+    ap.add_argument("--log", default=str(HERE / "val_sweep.log"))
+    args = ap.parse_args()
+    params = yaml.safe_load((HERE / "params.yaml").read_text())
+    entry, aug_entry = dict(params["models"]["tp_transformer"]), dict(params["augment"])
+    for item in args.overrides:
+        key, _, value = item.partition("=")
+        target = aug_entry if key.startswith("aug.") else entry
+        target[key.removeprefix("aug.")] = yaml.safe_load(value)
+    model_params = TransformerParams.model_validate(entry)
+    aug = AugmentParams.model_validate(aug_entry)
+    up = str(params["scene"]["up_axis"])
+    torch.set_num_threads(int(params["train"]["threads"]))
+    rows = []
+    for seed in (int(s) for s in args.seeds.split(",")):
+        run = HERE / params["benchmark"]["runs"] / str(seed) / "data" / "normalised"
+        normalised = DemoSet.read(run, NormStats.from_json(io.read_json(run / "stats.json")))
+        train = augment_demos(normalised, aug, up, np.random.default_rng(aug.seed))
+        val = normalised.split("val")
+        started = time.perf_counter()
+        model = TPTransformer(model_params).fit(train, val, np.random.default_rng(0))
+        best = min(model.history_, key=lambda h: float(h["val_ade_mm"] or np.inf))
+        tasks = val_scores(model, val)
+        rows.append(
+            {
+                "seed": seed,
+                "val_ade_mm": float(np.mean(list(tasks.values()))),
+                "val_ndq": best["val_ndq"],
+                "best_epoch": best["epoch"],
+                "tasks": tasks,
+                "fit_s": round(time.perf_counter() - started, 1),
+            }
+        )
+        print(json.dumps(rows[-1]), flush=True)
+    summary = (
+        f"{args.name}: val ADE {np.mean([r['val_ade_mm'] for r in rows]):.2f} mm over seeds "
+        f"{args.seeds}; overrides {args.overrides}"
+    )
+    print(summary)
+    with open(args.log, "a", encoding="utf-8") as log:
+        log.write(summary + "  " + json.dumps(rows) + "\n")
+
+
+if __name__ == "__main__":
+    main()
