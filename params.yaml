@@ -20,7 +20,8 @@ scene:
 models:
   # schemas/params/transformer.py; `preset: thesis` = thesis §3.4.4. Epochs sized so the whole
   # default DAG stays under 10 min on 2 cores (one epoch = 891 augmented demos, ~7 s).
-  tp_transformer: {preset: default, max_epochs: 50, batch_size: 32, warmup_epochs: 2, patience: 50}
+  tp_transformer: {preset: default, max_epochs: 50, batch_size: 32, warmup_epochs: 2, patience: 50,
+                   output: offset_from_mean}
   tpgmm: {}
   kmp: {}
   tppromp: {}

@@ -13,20 +13,35 @@ within 5 min the default reaches a val ADE at least as good as the thesis preset
 
 Data: the pipeline's `data/augmented` (train) and `data/normalised` (val, stats) when they
 exist; otherwise the synthetic two-task set of tests/test_transformer.py at the thesis's
-scale (90 train demos, 120 and 150 steps). Results go to reports/benchmark_transformer.*.
+scale (90 train demos, 120 and 150 steps). Results go to --out (.json, .png, and one .json
+per preset as soon as it is done).
 
-Measured 2026-12-13, synthetic set above, 2 CPU cores shared with other jobs (load ≈ 4),
-torch 2.13, budgets shortened to 60 s (default) vs 360 s (thesis), same 6x ratio:
+Measured 2026-12-13 22:14-22:51, the pipeline's data (891 augmented train demos, 12 val
+demos, 131-208 steps), torch 2.13, 2 threads, machine otherwise quiet; default = params.yaml's
+entry at the time (50-epoch cosine schedule, batch 32, output: pose), stopped by the budget:
 
-| preset  | params  | s/epoch | epochs | best val ADE mm | 1-traj ms (predict/net) | traj/s |
-|---------|---------|---------|--------|-----------------|-------------------------|--------|
-| default | 235,079 | 1.62    | 37     | 18.5            | 7.4 / 1.6               | 244    |
-| thesis  | 838,695 | 8.32    | 44     | 82.3            | 23.5 / 8.1              | 46     |
+| preset  | params  | s/ep | epochs | best val | 1 traj ms: tables/arrays/net | fp32/bf16/tables   |
+|---------|---------|------|--------|----------|------------------------------|--------------------|
+| default | 235,271 | 7.6  | 40     | 43.4 mm  | 6.02 / 1.73 / 1.65           | 2338 / 2782 / 1646 |
+| thesis  | 838,791 | 43.1 | 42     | 129.7 mm | 10.59 / 4.54 / 4.04          | 211 / 362 / 208    |
 
-The default passed the thesis preset's best (82.3 mm) after 31 s: mini-batches of 15 give
-6 updates per epoch at 1/5 of the thesis epoch's cost (its 2048-wide feed-forward dominates).
-A default-only 300 s run under lighter load: 0.71 s/epoch, all 400 epochs in 283 s, best val
-ADE 8.7 mm. Not yet measured: the thesis preset for the full 1800 s.
+(last column: batched trajectories per second)
+
+The default reached the thesis preset's best (129.7 mm after 1800 s) after 15 s and ended at
+43.4 mm: the thesis preset makes one Adam step per full-batch epoch, 42 steps in 30 min.
+Latency is for one 159-step trajectory; batched = 5,000 new arrangements of one task through
+`predict_arrays` (bfloat16 moved positions by at most 4.1 mm), or the validation scenes
+repeated through `predict` ("tables"). Results: benchmarks/results/transformer.{json,png}.
+
+Batched ≥ 5,000 traj/s is not reached on 2 cores, and float32 cannot reach it at this size:
+one 150-step trajectory costs ≈ 36 MFLOP once the scene-independent first block is cached
+(decoder layer 0: cross-attention 2.5 + feed-forward 9.8; layer 1: self-attention projections
+4.9 + scores 5.8 + cross-attention 2.5 + feed-forward 9.8; encoder and head < 1), so 5,000/s
+needs 180 GFLOP/s sustained. This machine's float32 GEMM gives 321 GFLOP/s on 4096² but only
+90 GFLOP/s on the model's shapes ((76,800 × 64) @ (64 × 256): memory-bound), a ceiling of
+≈ 2,500 traj/s before the element-wise work; bfloat16 GEMM gives 195 GFLOP/s there (≈ 5,400
+traj/s for the matrix products alone). torch.compile (inductor) gave 2,630 (fp32) and 3,935
+(bf16) traj/s in a side test, still short; it needs a C++ compiler, so it is not used.
 """
 
 from __future__ import annotations
