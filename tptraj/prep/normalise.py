@@ -54,14 +54,22 @@ class NormStats:
     def forward(self, df: pd.DataFrame) -> pd.DataFrame:
         """Normalise the x, y, z columns of a scenes or trajectories table (copy)."""
         out = df.copy()
-        out[POSITION] = (df[POSITION].to_numpy(np.float64) - np.asarray(self.mean)) / self.scale
+        out[POSITION] = self.forward_positions(df[POSITION].to_numpy(np.float64))
         return out
 
     def inverse(self, df: pd.DataFrame) -> pd.DataFrame:
         """World mm from normalised x, y, z (copy)."""
         out = df.copy()
-        out[POSITION] = df[POSITION].to_numpy(np.float64) * self.scale + np.asarray(self.mean)
+        out[POSITION] = self.inverse_positions(df[POSITION].to_numpy(np.float64))
         return out
+
+    def forward_positions(self, p: np.ndarray) -> np.ndarray:
+        """Normalised positions from world mm. p: (..., 3)."""
+        return (p - np.asarray(self.mean)) / self.scale
+
+    def inverse_positions(self, p: np.ndarray) -> np.ndarray:
+        """World mm from normalised positions. p: (..., 3)."""
+        return p * self.scale + np.asarray(self.mean)
 
 
 def fit_stats(trajectories: pd.DataFrame) -> NormStats:

@@ -67,12 +67,17 @@ class Vocabulary:
             )
         return POSE_WIDTH + self.object_types.index(object_type)
 
+    @property
+    def first_task_column(self) -> int:
+        """Token column of the first task: task index = column − this."""
+        return POSE_WIDTH + len(self.object_types)
+
     def task_column(self, task: str, where: str) -> int:
         if task not in self.tasks:
             raise ValueError(
                 f"{where}: task {task!r} was not in the training data; known: {list(self.tasks)}"
             )
-        return POSE_WIDTH + len(self.object_types) + self.tasks.index(task)
+        return self.first_task_column + self.tasks.index(task)
 
     def steps_of(self, task: str) -> int:
         return self.task_steps[self.tasks.index(task)] if self.task_steps else self.max_steps

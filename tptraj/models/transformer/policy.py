@@ -30,7 +30,7 @@ from tqdm import tqdm
 from schemas.params.transformer import TransformerParams
 from tptraj import io
 from tptraj.data import POSE, DemoSet
-from tptraj.geometry import quat_mean_grouped
+from tptraj.geometry import quat_mean_grouped, quat_normalise
 from tptraj.models.protocol import TrajectoryModel, register
 from tptraj.models.transformer.configuration import (
     GRIPPER,
@@ -198,7 +198,7 @@ def mean_prior(data: Batch, vocab: Vocabulary) -> torch.Tensor:
     mean, so a longer request continues from where the demonstrations ended."""
     assert data.targets is not None
     n_tasks, t_max = len(vocab.tasks), data.step_mask.shape[1]
-    task = (data.task_cols - vocab.task_column(vocab.tasks[0], "vocabulary")).numpy()
+    task = (data.task_cols - vocab.first_task_column).numpy()
     targets, valid = data.targets.numpy().astype(np.float64), data.step_mask.numpy()
     prior = np.zeros((n_tasks, t_max, 7))
     prior[..., 6] = 1.0
@@ -602,7 +602,7 @@ class TPTransformer(TrajectoryModel):
             raise ValueError(f"has_orientation: expected {n_obj} values, got {known.shape}")
         n = len(arr)
         normalised = arr.copy()
-        normalised[..., :3] = (arr[..., :3] - np.asarray(self.stats_.mean)) / self.stats_.scale
+        normalised[..., :3] = self.stats_.forward_positions(arr[..., :3])
         normalised[..., 3:] /= np.linalg.norm(arr[..., 3:], axis=-1, keepdims=True) + 1e-300
         vocab = self.vocab_
         cols = [vocab.type_column(o, f"object_types[{i}]") for i, o in enumerate(object_types)]
@@ -623,8 +623,8 @@ class TPTransformer(TrajectoryModel):
             np.full(n, length),
             precision,
         )
-        pred[..., :3] = pred[..., :3] * self.stats_.scale + np.asarray(self.stats_.mean)
-        pred[..., 3:] /= np.linalg.norm(pred[..., 3:], axis=-1, keepdims=True)
+        pred[..., :3] = self.stats_.inverse_positions(pred[..., :3])
+        pred[..., 3:] = quat_normalise(pred[..., 3:])
         return pred[0] if single else pred
 
     def _infer(
@@ -692,8 +692,7 @@ class TPTransformer(TrajectoryModel):
         """(B, length, 7) mean-pose prior of each row's task (None for `output: pose`)."""
         if self.prior_ is None:
             return None
-        first = self.vocab_.task_column(self.vocab_.tasks[0], "vocabulary")
-        prior = self.prior_[task_cols - first]  # (B, T_max, 7)
+        prior = self.prior_[task_cols - self.vocab_.first_task_column]  # (B, T_max, 7)
         if length > prior.shape[1]:  # hold the last mean pose
             prior = torch.cat([prior, prior[:, -1:].expand(-1, length - prior.shape[1], -1)], 1)
         return prior[:, :length]
