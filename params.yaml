@@ -58,6 +58,7 @@ augment:
   angle_min_deg: 0.0
   angle_max_deg: 360.0
   pivot: random_step  # or start: copies keep the demo's start position
+  gripper_orientation: rotate  # or keep: the gripper's quaternions are not turned
   seed: 0
 
 # Pose-level import (not in the default DAG; `python -m stages.import_poses`): a dataset whose

@@ -390,3 +390,36 @@ def test_one_seed_end_to_end_in_a_temp_copy(tmp_path):
     assert "| ours: ridge |" in text and "| published: TP-Transformer |" in text
     report = io.read_json(bench / "runs" / "9871" / "reports" / "import_poses.json")
     assert report["n_demos"] == 63
+
+
+def _k_sweep() -> Any:
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("k_sweep", BENCH / "k_sweep.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_k_sweep_gives_every_k_the_same_optimizer_steps() -> None:
+    sweep = _k_sweep()
+    entry = {"batch_size": 32, "max_epochs": 40, "warmup_epochs": 2}
+    got = {k: sweep.scaled_epochs(entry, 10, k) for k in (1, 2, 5, 10, 15)}
+    assert got == {1: (320, 16), 2: (213, 11), 5: (107, 5), 10: (58, 3), 15: (40, 2)}
+    for k, (epochs, _) in got.items():  # 3 tasks x K demos x 11 (original + 10 copies)
+        steps = epochs * math.ceil(3 * k * 11 / 32)
+        assert abs(steps - 640) <= math.ceil(3 * k * 11 / 32) / 2, (k, steps)
+
+
+def test_k_sweep_reaggregates_a_seed_subset_by_the_protocol_rule() -> None:
+    sweep = _k_sweep()
+    committed = io.read_json(BENCH / "results.json")
+    every = sweep.on_seeds(committed, committed["meta"]["seeds"])
+    one = sweep.on_seeds(committed, [9871])
+    for name, entry in committed["models"].items():
+        overall = entry["overall"]["ade_mm"]
+        assert math.isclose(every["models"][name]["overall"]["ade_mm"]["mean"], overall["mean"])
+        assert math.isclose(every["models"][name]["overall"]["ade_mm"]["std"], overall["std"])
+        by_task = [t["per_seed"]["9871"]["ade_mm"] for t in entry["tasks"].values()]
+        assert math.isclose(one["models"][name]["overall"]["ade_mm"]["mean"], np.mean(by_task))

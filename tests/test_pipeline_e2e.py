@@ -125,3 +125,21 @@ def test_team_cache_round_trip(tiny_project: Path, tmp_path: Path) -> None:
     assert "up to date" in status, status
     out = dvc("repro", cwd=clone)
     assert "Running stage" not in out, out
+
+
+def test_a_train_param_reruns_only_train_and_evaluate_and_plots_draw_the_curves(
+    tiny_project: Path,
+) -> None:
+    """README: `dvc exp run -S train.seed=…` reruns the training stages and evaluate, nothing
+    upstream; `dvc plots show` renders the transformer's per-epoch curves."""
+    if not (tiny_project / "dvc.lock").exists():
+        dvc("repro", cwd=tiny_project)
+    seed = yaml.safe_load((tiny_project / "params.yaml").read_text())["train"]["seed"]
+    out = dvc("exp", "run", "-S", f"train.seed={seed + 1}", cwd=tiny_project)
+    ran = {line.split("'")[1] for line in out.splitlines() if line.startswith("Running stage")}
+    models = yaml.safe_load((tiny_project / "params.yaml").read_text())["models"]
+    assert ran == {f"train@{name}" for name in models} | {"evaluate"}, out
+    dvc("plots", "show", "-o", "plots_html", cwd=tiny_project)
+    html = (tiny_project / "plots_html" / "index.html").read_text()
+    for curve in ("dvclive/tp_transformer/plots/metrics", "val_ade_mm", "train_loss"):
+        assert curve in html, f"dvc plots show: no {curve} in index.html"

@@ -176,3 +176,30 @@ def test_start_pivot_keeps_the_start_pose_and_draws_the_same_angles(
         assert np.abs(g1[0] - g0[0]).max() < 1e-12  # the start position does not move
         # ... but the start orientation turns with the scene
         assert ndq(q1[0], quat_multiply(quat_about_axis(up, angle), q0[0])) < 1e-9
+
+
+def test_keep_gripper_orientation_moves_positions_but_not_the_gripper_quaternions(
+    rng: np.random.Generator,
+) -> None:
+    demos = train_demos(rng, {"a": 3})
+    up = axis_vector("y")
+    base = AugmentParams(copies=20, angle_min_deg=-30.0, angle_max_deg=30.0)
+    keep = augment_demos(
+        demos,
+        base.model_copy(update={"gripper_orientation": "keep"}),
+        "y",
+        np.random.default_rng(5),
+    )
+    thesis = augment_demos(demos, base, "y", np.random.default_rng(5))
+    _, angles = recover_draws(keep, up)
+    kept, turned = Arrays(keep), Arrays(thesis)
+    copies = keep.index[keep.index["source"] == "augment"]
+    for row, angle in zip(copies.itertuples(), angles, strict=True):
+        g0, q0, _ = kept(row.source_demo)
+        g1, q1, o1 = kept(row.demo_id)
+        g2, q2, o2 = turned(row.demo_id)
+        assert np.allclose(g1, g2, atol=1e-12)  # the same positions as the thesis copy
+        assert np.allclose(o1, o2, atol=1e-12)  # and the same objects
+        assert np.abs(q1 - q0).max() < 1e-12  # the gripper's quaternions are the recorded ones
+        assert np.abs(g1 - g0).max() > 1e-6  # while its positions moved
+        assert abs(angle) > 1e-3 and ndq(q2[0], q0[0]) > 1e-4  # which the thesis copy turns

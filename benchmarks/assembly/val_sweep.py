@@ -33,6 +33,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import torch
 import yaml
 
@@ -40,24 +41,41 @@ from schemas.params.prep import AugmentParams
 from schemas.params.transformer import TransformerParams
 from tptraj import io
 from tptraj.data import DemoSet
+from tptraj.geometry import ndq, quat_normalise
 from tptraj.models.transformer import TPTransformer
 from tptraj.prep.augment import augment_demos
 from tptraj.prep.normalise import NormStats
 
 HERE = Path(__file__).resolve().parent
+XYZ, QUAT = ["x", "y", "z"], ["qx", "qy", "qz", "qw"]
 
 
-def val_scores(model: TPTransformer, val: DemoSet) -> dict[str, float]:
-    """Validation ADE in mm per sub-task (mean over its demos), from normalised demos."""
+def ensemble_mean(predictions: list[pd.DataFrame]) -> pd.DataFrame:
+    """The members' mean prediction: positions averaged, quaternions sign-aligned to the
+    first member's, averaged and renormalised (rows in the same order in every member)."""
+    out = predictions[0].copy()
+    out[XYZ] = np.mean([p[XYZ].to_numpy() for p in predictions], axis=0)
+    first = predictions[0][QUAT].to_numpy()
+    quats = [p[QUAT].to_numpy() for p in predictions]
+    aligned = [q * np.sign(np.sum(q * first, axis=1, keepdims=True) + 1e-12) for q in quats]
+    out[QUAT] = quat_normalise(np.mean(aligned, axis=0))
+    return out
+
+
+def val_scores(pred: pd.DataFrame, val: DemoSet) -> dict[str, dict[str, float]]:
+    """Validation ADE in mm and NDQ per sub-task (mean over its demos), from a normalised
+    prediction of the validation demos."""
     assert val.trajectories is not None and val.stats is not None
-    pred = model.predict(val.without_trajectories())
     both = pred.merge(val.trajectories, on=["demo_id", "step"], suffixes=("", "_true"))
     both = both.merge(val.index[["demo_id", "task"]], on="demo_id")
-    xyz = ["x", "y", "z"]
-    err = np.linalg.norm(both[xyz].to_numpy() - both[[f"{c}_true" for c in xyz]].to_numpy(), axis=1)
+    err = np.linalg.norm(both[XYZ].to_numpy() - both[[f"{c}_true" for c in XYZ]].to_numpy(), axis=1)
     both["err_mm"] = err * val.stats.scale
-    per_task = both.groupby(["task", "demo_id"])["err_mm"].mean().groupby("task").mean()
-    return {str(k): float(v) for k, v in per_task.items()}
+    both["ndq"] = ndq(both[QUAT].to_numpy(), both[[f"{c}_true" for c in QUAT]].to_numpy())
+    per_task = both.groupby(["task", "demo_id"])[["err_mm", "ndq"]].mean().groupby("task").mean()
+    return {
+        "ade_mm": {str(k): float(v) for k, v in per_task["err_mm"].items()},
+        "ndq": {str(k): float(v) for k, v in per_task["ndq"].items()},
+    }
 
 
 def main() -> None:
@@ -65,6 +83,12 @@ def main() -> None:
     ap.add_argument("name")
     ap.add_argument("seeds", help="comma-separated seeds of the manifest's runs")
     ap.add_argument("overrides", nargs="*", help="key=value (aug.key=value for augment)")
+    ap.add_argument(
+        "--members",
+        type=int,
+        default=1,
+        help="train this many models (seeds 0..M-1) and score their mean prediction",
+    )
     ap.add_argument("--log", default=str(HERE / "val_sweep.log"))
     args = ap.parse_args()
     params = yaml.safe_load((HERE / "params.yaml").read_text())
@@ -84,23 +108,33 @@ def main() -> None:
         train = augment_demos(normalised, aug, up, np.random.default_rng(aug.seed))
         val = normalised.split("val")
         started = time.perf_counter()
-        model = TPTransformer(model_params).fit(train, val, np.random.default_rng(0))
-        best = min(model.history_, key=lambda h: float(h["val_ade_mm"] or np.inf))
-        tasks = val_scores(model, val)
+        predictions, members = [], []
+        for member in range(args.members):  # members differ only in their training seed
+            model = TPTransformer(model_params).fit(train, val, np.random.default_rng(member))
+            best = min(model.history_, key=lambda h: float(h["val_ade_mm"] or np.inf))
+            predictions.append(model.predict(val.without_trajectories()))
+            scores = val_scores(predictions[-1], val)
+            members.append(
+                {
+                    "val_ade_mm": float(np.mean(list(scores["ade_mm"].values()))),
+                    "best_epoch": best["epoch"],
+                }
+            )
+        scores = val_scores(ensemble_mean(predictions), val)
         rows.append(
             {
                 "seed": seed,
-                "val_ade_mm": float(np.mean(list(tasks.values()))),
-                "val_ndq": best["val_ndq"],
-                "best_epoch": best["epoch"],
-                "tasks": tasks,
+                "val_ade_mm": float(np.mean(list(scores["ade_mm"].values()))),
+                "val_ndq": float(np.mean(list(scores["ndq"].values()))),
+                "tasks": scores["ade_mm"],
+                "members": members,
                 "fit_s": round(time.perf_counter() - started, 1),
             }
         )
         print(json.dumps(rows[-1]), flush=True)
     summary = (
         f"{args.name}: val ADE {np.mean([r['val_ade_mm'] for r in rows]):.2f} mm over seeds "
-        f"{args.seeds}; overrides {args.overrides}"
+        f"{args.seeds}; overrides {args.overrides}; members {args.members}"
     )
     print(summary)
     with open(args.log, "a", encoding="utf-8") as log:

@@ -74,6 +74,10 @@ class AugmentParams(ParamsSection):
     # the vertical axis goes through the gripper at a uniformly drawn step (thesis), or at
     # step 0: the start pose then stays put (setups whose home pose never changes)
     pivot: Literal["random_step", "start"] = "random_step"
+    # "rotate": the gripper turns with the scene (thesis). "keep": gripper positions move
+    # but its orientation stays as recorded, for setups where the operator holds the tool in
+    # a fixed world orientation whatever the objects' yaw (objects still rotate)
+    gripper_orientation: Literal["rotate", "keep"] = "rotate"
     seed: int = Field(default=0, ge=0)
 
     @model_validator(mode="after")

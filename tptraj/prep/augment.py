@@ -7,6 +7,8 @@ and orientation — by θ about the vertical axis (`scene.up_axis`, signed) thro
 gripper's position at step p:  x' = R (x − p) + p,  q' = q_R ⊗ q.  Orientations that are not
 known (`has_orientation` false, identity quaternions) stay identity. With `pivot: start`, p
 is always step 0, so every copy starts where its demo started (a fixed home position).
+With `gripper_orientation: keep`, the gripper's quaternions are copied unrotated (its
+positions and the objects still turn).
 
 Augmentation runs on the normalised data. Normalisation is isotropic (one scale for x, y,
 z), so it maps world space to normalised space by a similarity: a rotation about the
@@ -93,9 +95,8 @@ def augment_demos(
         q_rot = quat_about_axis(up, np.array([d[1] for d in draws]))  # (C, 4)
         pivots = traj[POSITION].to_numpy(np.float64)[steps]  # (C, 3)
         ids = [f"{demo_id}~aug{k:0{width}d}" for k in range(params.copies)]
-        traj_parts.append(
-            _copies(traj, ids, np.full(len(traj), bool(row["has_orientation"])), pivots, q_rot)
-        )
+        turn_gripper = bool(row["has_orientation"]) and params.gripper_orientation == "rotate"
+        traj_parts.append(_copies(traj, ids, np.full(len(traj), turn_gripper), pivots, q_rot))
         scene_parts.append(
             _copies(scene, ids, scene["has_orientation"].to_numpy(bool), pivots, q_rot)
         )
