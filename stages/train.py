@@ -66,7 +66,9 @@ def main(argv: list[str]) -> None:
             np.random.default_rng(params.seed),
             FitContext(run_dir=run_dir, live=live, progress=params.progress),
         )
-        fit_s = time.perf_counter() - started
+        # a resumed fit counts the training time of the runs it continues, so fit_s is the
+        # model's training cost whether or not the run was interrupted
+        fit_s = time.perf_counter() - started + model.resumed_s_
         # one-shot models leave no curve: their fit time becomes the one point of their plot
         live.log_metric("fit_s", fit_s, plot=live.step == 0)
     model.save(Path(paths.models) / name)
@@ -75,6 +77,7 @@ def main(argv: list[str]) -> None:
         {
             "model": name,
             "fit_s": fit_s,
+            "resumed_s": model.resumed_s_,
             "seed": params.seed,
             "train_source": source,
             "n_train": len(train),

@@ -65,6 +65,8 @@ def test_train_stage_fits_saves_logs_and_resumes(
         assert Path(f"dvclive/tp_transformer/plots/metrics/{metric}.tsv").exists()
     summary = io.read_json("dvclive/tp_transformer/metrics.json")
     assert summary["fit_s"] > 0
+    first = io.read_json("models/checkpoints/tp_transformer/run.json")
+    assert first["resumed_s"] == 0.0
     assert Path("models/checkpoints/tp_transformer/last.safetensors").exists()
 
     # a rerun finds the finished checkpoint: same model, same curves, no epoch retrained
@@ -75,6 +77,10 @@ def test_train_stage_fits_saves_logs_and_resumes(
     assert again.history_ == model.history_
     rerun_curve = pd.read_csv("dvclive/tp_transformer/plots/metrics/val_ade_mm.tsv", sep="\t")
     assert rerun_curve.equals(curve)
+    # ... and reports the training time of the run it resumed, not the seconds of the reload
+    rerun = io.read_json("models/checkpoints/tp_transformer/run.json")
+    assert rerun["resumed_s"] == pytest.approx(model.history_[-1]["time_s"])
+    assert rerun["fit_s"] >= rerun["resumed_s"] > 0
 
 
 def test_train_stage_is_generic_and_validates_params(

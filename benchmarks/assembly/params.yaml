@@ -68,15 +68,17 @@ align:
 normalise:
   fit_on: trajectories
 
-# ±30° about the vertical through a random trajectory point, chosen on validation
-# (val_sweep.py, seeds 9871-9873: 14.3 mm; 0-360°: 17.0 mm; pivot at the start: worse;
-# no augmentation: 22.7 mm on seed 9871). The layout is anisotropic: a fixed jig and home pose.
+# ±45° about the vertical through a random trajectory point, chosen on validation
+# (val_sweep.py, seeds 9871-9873: ±45° 13.9 mm, ±30° 14.3 mm, 0-360° 17.0 mm; seed 9871 alone:
+# ±10° 18.3, ±15° 17.1, ±30° 15.1, ±45° 14.6, ±60° 15.4; pivot at the start: worse; no
+# augmentation: 22.7 mm). The layout is anisotropic: a fixed jig and home pose.
 augment:
   method: rotation
   copies: 10
-  angle_min_deg: -30.0
-  angle_max_deg: 30.0
+  angle_min_deg: -45.0
+  angle_max_deg: 45.0
   pivot: random_step
+  gripper_orientation: rotate
   seed: 0
 
 train:

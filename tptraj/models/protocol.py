@@ -69,6 +69,9 @@ class TrajectoryModel(ABC):
         self.stats_: NormStats | None = None
         self.fitted_ = False
         self.fit_context: FitContext = FitContext()
+        # training seconds spent by the earlier, interrupted runs that the last fit resumed
+        # from (its checkpoint's clock); 0 for a fresh fit and for one-shot models
+        self.resumed_s_ = 0.0
 
     # --- public protocol -----------------------------------------------------------------
 

@@ -433,6 +433,7 @@ class TPTransformer(TrajectoryModel):
                 )
                 if checkpoint_run_id(ckpt) == run_id:
                     state, best = load_checkpoint(ckpt, net, opt, shuffle)
+            self.resumed_s_ = state.elapsed_s
             if ctx.live is not None:  # a resumed run redraws its curves from the start
                 for row in state.history:
                     self._log(ctx.live, row)
