@@ -9,20 +9,32 @@ each seed's runs/<seed>/data/normalised and re-augments the train split itself).
 on the train split, scores the validation demos only (the test demos are never read), prints
 one JSON line per seed and appends a summary line to --log.
 
-Measured 2026-12-13 (manifest n15_v3t3, seeds 9871-9873, 40 epochs, 2 cores, ~150 s per
-seed; validation ADE in mm, mean over the three sub-tasks, then over the seeds):
+`--members M` trains M models (training seeds 0..M-1) per data seed and scores their mean
+prediction. The log holds every run below, one JSON line per experiment.
 
-| variant                                               | val ADE mm         | val NDQ |
-|-------------------------------------------------------|--------------------|---------|
-| output: pose, ±30°, random pivot (the previous run)   | 16.29              | 0.060   |
-| offset_from_mean, ±30°, random pivot (chosen)         | 14.33              | 0.056   |
-| offset_from_mean, ±30°, pivot: start                  | 18.09 (seed 9871)  | 0.062   |
-| offset_from_mean, 0-360°, random pivot                | 16.97              | 0.082   |
-| offset_from_mean, no augmentation, 440 epochs         | 22.71 (seed 9871)  | 0.053   |
+Measured 2026-12-13 (manifest n15_v3t3, 40 epochs, 2 cores, ~150 s per seed and member;
+validation ADE in mm, mean over the three sub-tasks, then over the seeds; NDQ of the
+predictions, except the first session's rows, whose NDQ is the best epoch's):
 
-Variants with one seed were stopped after it: on seed 9871 the chosen variant gave 15.12.
-"The previous run" is the best validation ADE logged by DVCLive for those three seeds in the
-committed 5-seed run (output: pose).
+| variant (offset_from_mean unless said)          | 9871  | 9872  | 9873  | mean   | val NDQ |
+|-------------------------------------------------|-------|-------|-------|--------|---------|
+| output: pose, ±30° (DVCLive of the earlier run) |       |       |       | 16.29  | 0.060   |
+| ±30°, random pivot (the earlier choice)         | 15.12 | 14.96 | 12.91 | 14.33  | 0.056   |
+| **±45°, random pivot (chosen)**                 | 14.62 | 14.47 | 12.56 | **13.88** | 0.055 |
+| ±10° / ±15° / ±60°                              | 18.32 / 17.08 / 15.42 | | |  |         |
+| 0-360°                                          | 18.29 | 15.64 | 16.99 | 16.97  | 0.082   |
+| ±30°, pivot: start                              | 18.09 |       |       |        | 0.062   |
+| ±30°, no augmentation, 440 epochs               | 22.71 |       |       |        | 0.053   |
+| ±30°, gripper_orientation: keep                 | 15.79 |       |       |        | 0.052   |
+| ±30°, 80 epochs                                 | 14.89 |       |       |        | 0.045   |
+| ±30°, dropout 0                                 | 15.93 |       |       |        | 0.057   |
+| ±30°, 20 copies, 20 epochs (same compute)       | 16.31 |       |       |        | 0.057   |
+| ±30°, ensemble of 3 training seeds              | 14.69 |       |       |        | 0.061   |
+
+The noise floor: on seed 9871 the three training seeds of the ±30° variant alone give 15.12,
+16.20 and 14.42 mm, so single-seed differences under ~1 mm mean nothing; ±45° was adopted
+because it beat ±30° on each of the three data seeds (by 0.50, 0.49, 0.35 mm). The ensemble
+of three gains 0.56 mm on its members' mean for 3x the training: not worth it here.
 """
 
 from __future__ import annotations
