@@ -154,16 +154,21 @@ def test_params_reject_an_empty_angle_range() -> None:
         AugmentParams(angle_min_deg=10, angle_max_deg=10)
 
 
+def variant_and_thesis(
+    rng: np.random.Generator, copies: int, **variant: str
+) -> tuple[DemoSet, DemoSet]:
+    """The same demos augmented (±30° about y, same draws) with `variant` set, and without."""
+    demos = train_demos(rng, {"a": 3})
+    base = AugmentParams(copies=copies, angle_min_deg=-30.0, angle_max_deg=30.0)
+    changed = augment_demos(demos, base.model_copy(update=variant), "y", np.random.default_rng(5))
+    return changed, augment_demos(demos, base, "y", np.random.default_rng(5))
+
+
 def test_start_pivot_keeps_the_start_pose_and_draws_the_same_angles(
     rng: np.random.Generator,
 ) -> None:
-    demos = train_demos(rng, {"a": 3})
     up = axis_vector("y")
-    base = AugmentParams(copies=40, angle_min_deg=-30.0, angle_max_deg=30.0)
-    start = augment_demos(
-        demos, base.model_copy(update={"pivot": "start"}), "y", np.random.default_rng(5)
-    )
-    thesis = augment_demos(demos, base, "y", np.random.default_rng(5))
+    start, thesis = variant_and_thesis(rng, 40, pivot="start")
     fractions, angles = recover_draws(start, up)
     assert np.all(fractions == 0.0)
     _, thesis_angles = recover_draws(thesis, up)
@@ -181,16 +186,8 @@ def test_start_pivot_keeps_the_start_pose_and_draws_the_same_angles(
 def test_keep_gripper_orientation_moves_positions_but_not_the_gripper_quaternions(
     rng: np.random.Generator,
 ) -> None:
-    demos = train_demos(rng, {"a": 3})
     up = axis_vector("y")
-    base = AugmentParams(copies=20, angle_min_deg=-30.0, angle_max_deg=30.0)
-    keep = augment_demos(
-        demos,
-        base.model_copy(update={"gripper_orientation": "keep"}),
-        "y",
-        np.random.default_rng(5),
-    )
-    thesis = augment_demos(demos, base, "y", np.random.default_rng(5))
+    keep, thesis = variant_and_thesis(rng, 20, gripper_orientation="keep")
     _, angles = recover_draws(keep, up)
     kept, turned = Arrays(keep), Arrays(thesis)
     copies = keep.index[keep.index["source"] == "augment"]

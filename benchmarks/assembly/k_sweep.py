@@ -19,6 +19,7 @@ Finally (and alone with --collect-only) it writes `k_sweep/K_SWEEP.md` from ever
 from __future__ import annotations
 
 import argparse
+import copy
 import math
 import os
 import subprocess
@@ -50,7 +51,7 @@ def scaled_epochs(entry: dict, copies: int, k: int, k_ref: int = 15) -> tuple[in
 
 
 def run_k(params: dict, k: int, seeds: list[int]) -> None:
-    sweep = yaml.safe_load(yaml.safe_dump(params))  # a deep copy
+    sweep = copy.deepcopy(params)
     sweep["benchmark"]["manifest"] = f"n{k}_v3t3"
     sweep["benchmark"]["seeds"] = seeds
     entry = sweep["models"]["tp_transformer"]

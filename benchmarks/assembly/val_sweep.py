@@ -53,7 +53,7 @@ from schemas.params.prep import AugmentParams
 from schemas.params.transformer import TransformerParams
 from tptraj import io
 from tptraj.data import DemoSet
-from tptraj.geometry import ndq, quat_normalise
+from tptraj.geometry import ndq, quat_mean_grouped
 from tptraj.models.transformer import TPTransformer
 from tptraj.prep.augment import augment_demos
 from tptraj.prep.normalise import NormStats
@@ -67,10 +67,9 @@ def ensemble_mean(predictions: list[pd.DataFrame]) -> pd.DataFrame:
     first member's, averaged and renormalised (rows in the same order in every member)."""
     out = predictions[0].copy()
     out[XYZ] = np.mean([p[XYZ].to_numpy() for p in predictions], axis=0)
-    first = predictions[0][QUAT].to_numpy()
-    quats = [p[QUAT].to_numpy() for p in predictions]
-    aligned = [q * np.sign(np.sum(q * first, axis=1, keepdims=True) + 1e-12) for q in quats]
-    out[QUAT] = quat_normalise(np.mean(aligned, axis=0))
+    rows = len(out)  # each row's members form one group, the first member first
+    quats = np.concatenate([p[QUAT].to_numpy() for p in predictions])
+    out[QUAT] = quat_mean_grouped(quats, np.tile(np.arange(rows), len(predictions)), rows)
     return out
 
 
