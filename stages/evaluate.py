@@ -29,10 +29,11 @@ from tptraj.plots import evaluation_figures
 from tptraj.prep.normalise import NormStats
 
 
-def fit_times(models_dir: Path, name: str, model: Any) -> dict[str, Any]:
+def fit_times(models_dir: Path, name: str) -> dict[str, Any]:
     run = models_dir / "checkpoints" / name / "run.json"
-    total = float(io.read_json(run)["fit_s"]) if run.exists() else None
-    return {"total": total, "tasks": dict(getattr(model, "fit_seconds_", {}) or {})}
+    record = io.read_json(run) if run.exists() else {}
+    total = float(record["fit_s"]) if "fit_s" in record else None
+    return {"total": total, "tasks": dict(record.get("task_fit_s") or {})}
 
 
 def main() -> None:
@@ -51,7 +52,7 @@ def main() -> None:
                 "'models' has not been trained (run train@" + name + ")"
             )
         models[name] = get_model_class(name).load(directory)
-        times[name] = fit_times(models_dir, name, models[name])
+        times[name] = fit_times(models_dir, name)
 
     stats = NormStats.from_json(io.read_json(Path(paths.normalised) / "stats.json"))
     request = DemoSet.read(paths.normalised, stats, with_trajectories=False).split("test")

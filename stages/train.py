@@ -78,6 +78,7 @@ def main(argv: list[str]) -> None:
             "model": name,
             "fit_s": fit_s,
             "resumed_s": model.resumed_s_,
+            "task_fit_s": model.fit_seconds_,
             "seed": params.seed,
             "train_source": source,
             "n_train": len(train),

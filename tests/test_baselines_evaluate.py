@@ -23,7 +23,12 @@ def test_evaluate_stage_writes_the_scoreboard(tmp_path, monkeypatch, capsys) -> 
         get_model_class(name)().fit(train, val, np.random.default_rng(0)).save(
             tmp_path / "models" / name
         )
+    # fit times come from each run's record (train@<name> writes it), not from the model
     io.write_json({"fit_s": 0.25}, tmp_path / "models/checkpoints/mean/run.json")
+    io.write_json(
+        {"fit_s": 0.5, "task_fit_s": {"reach": 0.125, "push": 0.375}},
+        tmp_path / "models/checkpoints/tpgmm/run.json",
+    )
     (tmp_path / "params.yaml").write_text(
         "paths: {}\nevaluate: {n_plot_demos: 2}\nmodels:\n"
         + "".join(f"  {m}: {{}}\n" for m in MODELS)
@@ -38,7 +43,8 @@ def test_evaluate_stage_writes_the_scoreboard(tmp_path, monkeypatch, capsys) -> 
     assert metrics["tpgmm"]["tasks"]["push"]["ndq"] is None  # position-only task
     assert metrics["tpgmm"]["tasks"]["reach"]["ndq"] >= 0
     assert metrics["ridge"]["all"]["ade_mm"] < metrics["mean"]["all"]["ade_mm"]
-    assert metrics["tpgmm"]["tasks"]["reach"]["fit_s"] > 0
+    assert metrics["tpgmm"]["tasks"]["reach"]["fit_s"] == 0.125
+    assert metrics["tpgmm"]["fit_s"] == 0.5 and metrics["mean"]["tasks"]["reach"]["fit_s"] is None
     pred = io.read_table(tmp_path / "eval/predictions.parquet", PredictionRow)
     n_test = len(world.split("test"))
     assert pred.groupby("model")["demo_id"].nunique().to_dict() == {m: n_test for m in MODELS}

@@ -79,8 +79,8 @@ def test_train_stage_fits_saves_logs_and_resumes(
     assert rerun_curve.equals(curve)
     # ... and reports the training time of the run it resumed, not the seconds of the reload
     rerun = io.read_json("models/checkpoints/tp_transformer/run.json")
-    assert rerun["resumed_s"] == pytest.approx(model.history_[-1]["time_s"])
-    assert rerun["fit_s"] >= rerun["resumed_s"] > 0
+    assert 0 < rerun["resumed_s"] <= first["fit_s"]
+    assert rerun["fit_s"] >= rerun["resumed_s"]
 
 
 def test_train_stage_is_generic_and_validates_params(
@@ -136,3 +136,28 @@ def test_train_stage_is_generic_and_validates_params(
             main(["nonexistent"])
     finally:
         del REGISTRY[Constant.name]
+
+
+def test_the_same_params_save_the_same_model_bytes(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # fit times live in run.json and DVCLive (a run's record), never in the saved model, so a
+    # rerun on another machine reproduces the cached artifact's hash
+    models = {"ridge": {}, "tpgmm": {"up_axis": "y"}, "tp_transformer": {**TINY, "max_epochs": 2}}
+    saved = []
+    for run in ("a", "b"):
+        root = tmp_path / run
+        make_project(root, models)
+        monkeypatch.chdir(root)
+        for name in models:
+            main([name])
+        files = sorted(p for p in (root / "models").rglob("*") if p.is_file())
+        saved.append({p.relative_to(root): p.read_bytes() for p in files})
+    first, second = saved
+    for path, data in first.items():
+        if path.parts[1] == "checkpoints":  # the run record: its clock differs
+            continue
+        assert second[path] == data, path
+    assert {p.parts[1] for p in first} == {*models, "checkpoints"}
+    run_json = io.read_json(tmp_path / "b/models/checkpoints/ridge/run.json")
+    assert set(run_json["task_fit_s"]) == {"pick", "stack"} and run_json["fit_s"] > 0

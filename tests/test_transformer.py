@@ -227,6 +227,24 @@ def test_padded_positions_change_neither_loss_nor_valid_outputs() -> None:
     assert not torch.allclose(run(objects, queries, targets)[0][valid], pred0[valid])
 
 
+def test_orientation_weight_scales_only_the_quaternion_term() -> None:
+    target = torch.zeros(1, 2, 7)
+    target[..., 6] = 1.0
+    step_mask, orientation = torch.ones(1, 2, dtype=torch.bool), torch.ones(1, dtype=torch.bool)
+    pred = target.clone()
+    pred[0, :, 0] = 0.3  # ‖Δp‖ = 0.3 at both steps
+    pred[0, :, 3] = 0.4  # ‖Δq‖ = 0.4 (unnormalised on purpose: the loss sees raw outputs)
+    thesis = ade_per_demo(pred, target, step_mask, orientation)
+    heavy = ade_per_demo(pred, target, step_mask, orientation, orientation_weight=2.0)
+    assert float(thesis[0]) == pytest.approx(0.5, abs=1e-5)  # sqrt(0.09 + 0.16)
+    assert float(heavy[0]) == pytest.approx((0.09 + 4 * 0.16) ** 0.5, abs=1e-5)
+    pred[0, :, 3] = 0.0  # no orientation error: the weight changes nothing
+    assert torch.allclose(
+        ade_per_demo(pred, target, step_mask, orientation, orientation_weight=5.0),
+        ade_per_demo(pred, target, step_mask, orientation),
+    )
+
+
 def test_position_only_data_ignores_quaternions() -> None:
     train, val = normalised_sets(2, 1, orientation=False)
     batch = encode(train, vocabulary_of(train))

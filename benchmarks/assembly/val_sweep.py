@@ -10,7 +10,10 @@ on the train split, scores the validation demos only (the test demos are never r
 one JSON line per seed and appends a summary line to --log.
 
 `--members M` trains M models (training seeds 0..M-1) per data seed and scores their mean
-prediction. The log holds every run below, one JSON line per experiment.
+prediction. The log holds the runs of this script below, one JSON line per experiment,
+up to the ensemble row; the later rows (2026-12-14) come from runs stopped once their first
+seeds had answered and from one-off scripts (per-sub-task models, the ridge average), and
+are quoted in that session's closing note.
 
 Measured 2026-12-13 (manifest n15_v3t3, 40 epochs, 2 cores, ~150 s per seed and member;
 validation ADE in mm, mean over the three sub-tasks, then over the seeds; NDQ of the
@@ -30,6 +33,18 @@ predictions, except the first session's rows, whose NDQ is the best epoch's):
 | ±30°, dropout 0                                 | 15.93 |       |       |        | 0.057   |
 | ±30°, 20 copies, 20 epochs (same compute)       | 16.31 |       |       |        | 0.057   |
 | ±30°, ensemble of 3 training seeds              | 14.69 |       |       |        | 0.061   |
+| ±45°, orientation_weight 3                      | 16.13 | 15.21 |       |        | 0.044   |
+| ±45°, one model per sub-task (same compute)     | 18.22 |       |       |        | 0.075   |
+| ±45°, offset_from_ridge, in-sample prior ¹      | 16.31 | 12.07 | 13.02 | 13.80  | 0.044   |
+| ±45°, offset_from_ridge, leave-one-out prior ¹  | 16.17 |       |       |        | 0.047   |
+| ridge baseline alone (for the two rows above)   | 16.15 | 12.44 | 13.06 | 13.88  | 0.044   |
+| mean of the ±45° model and ridge (not a model)  | 14.02 | 12.01 | 11.97 | 12.67  | 0.049   |
+
+¹ branch `exp/offset-from-ridge` (not on main): the transformer learns the residual of a
+per-task ridge prior; with the leave-one-out prior (whose residuals on the training demos are
+as large as on new ones) the best epoch is the first — the network adds nothing to the linear
+model, while on its own it beats ridge on action_0 (13.9 against 21.5 mm on seed 9871). The
+plain average of the two independent models is 1.2 mm better than either: their errors differ.
 
 The noise floor: on seed 9871 the three training seeds of the ±30° variant alone give 15.12,
 16.20 and 14.42 mm, so single-seed differences under ~1 mm mean nothing; ±45° was adopted

@@ -89,6 +89,10 @@ class TransformerParams(ParamsSection):
     # network learns how the scene moves the trajectory away from it
     output: Literal["pose", "offset_from_mean"] = "pose"
     # --- optimisation (Adam; AdamW when weight_decay > 0) ---
+    # weight w of the quaternion term in the loss, sqrt(‖Δp‖² + w²‖Δq‖²) with Δp in normalised
+    # units: 1 is thesis eq. 3.8; larger values stop positions (≈ 0.1 per 10 mm at a 100 mm
+    # scale) from drowning orientation errors of a few degrees (≈ 0.03)
+    orientation_weight: float = Field(default=1.0, gt=0)
     lr: float = Field(default=float(_D["lr"]), gt=0)
     lr_schedule: Literal["constant", "cosine"] = "cosine"
     warmup_epochs: int = Field(default=int(_D["warmup_epochs"]), ge=0)

@@ -276,18 +276,14 @@ class FrameGaussianModel(TrajectoryModel):
 
     def _fit(self, train: DemoSet, val: DemoSet | None, rng: np.random.Generator) -> None:
         self.tasks_: dict[str, TaskState] = {}
+        self.fit_seconds_ = {}
         for task in train.tasks:
             start = time.perf_counter()
             sub = train.task(task)
             task_n_steps(sub, task)
             sub_val = val.task(task) if val is not None and task in val.tasks else None
-            state = self._fit_task(sub, sub_val, rng)
-            state.info["fit_seconds"] = time.perf_counter() - start
-            self.tasks_[task] = state
-
-    @property
-    def fit_seconds_(self) -> dict[str, float]:
-        return {t: float(s.info["fit_seconds"]) for t, s in self.tasks_.items()}
+            self.tasks_[task] = self._fit_task(sub, sub_val, rng)
+            self.fit_seconds_[task] = time.perf_counter() - start
 
     def predict_task(self, state: TaskState, request: DemoSet) -> FloatArray:
         """Poses (N, T, 7) for the demos of one task in `request` (normalised units)."""

@@ -72,6 +72,9 @@ class TrajectoryModel(ABC):
         # training seconds spent by the earlier, interrupted runs that the last fit resumed
         # from (its checkpoint's clock); 0 for a fresh fit and for one-shot models
         self.resumed_s_ = 0.0
+        # per-task fit seconds of the last fit (one-shot models; empty after load): a run's
+        # record, kept out of the saved model so that the same params save the same bytes
+        self.fit_seconds_: dict[str, float] = {}
 
     # --- public protocol -----------------------------------------------------------------
 

@@ -147,6 +147,7 @@ class RidgeBaseline(TrajectoryModel):
         cfg = self.config
         assert isinstance(cfg, RidgeConfig)
         self.tasks_: dict[str, RidgeState] = {}
+        self.fit_seconds_ = {}
         for task in train.tasks:
             start = time.perf_counter()
             sub = train.task(task)
@@ -172,11 +173,7 @@ class RidgeBaseline(TrajectoryModel):
             xm, ym, w = ridge_fit(x, y, lam_best)
             self.tasks_[task] = RidgeState(objects, has_ori, steps, rate_hz(sub), lam_best,
                                            xm, ym, w, {"val_ade": scores})
-            self.tasks_[task].info["fit_seconds"] = time.perf_counter() - start
-
-    @property
-    def fit_seconds_(self) -> dict[str, float]:
-        return {t: float(s.info["fit_seconds"]) for t, s in self.tasks_.items()}
+            self.fit_seconds_[task] = time.perf_counter() - start
 
     def _predict_task(self, state: RidgeState, request: DemoSet) -> FloatArray:
         x = object_features(request, state.objects)

@@ -226,15 +226,20 @@ def mean_prior(data: Batch, vocab: Vocabulary) -> torch.Tensor:
 
 
 def ade_per_demo(
-    pred: torch.Tensor, target: torch.Tensor, step_mask: torch.Tensor, orientation: torch.Tensor
+    pred: torch.Tensor,
+    target: torch.Tensor,
+    step_mask: torch.Tensor,
+    orientation: torch.Tensor,
+    orientation_weight: float = 1.0,
 ) -> torch.Tensor:
-    """Thesis eq. 3.8 per demo over its valid steps: mean_t sqrt(‖Δp‖² + ‖Δq‖²).
+    """Thesis eq. 3.8 per demo over its valid steps: mean_t sqrt(‖Δp‖² + w²‖Δq‖²), w = 1 there.
 
     pred, target (B, T, 7); step_mask (B, T); orientation (B,) — False drops the ‖Δq‖² term.
     Returns (B,). The 1e-12 keeps the gradient finite where a step is matched exactly.
     """
     dp2 = ((pred[..., :3] - target[..., :3]) ** 2).sum(-1)  # (B, T)
     dq2 = ((pred[..., 3:] - target[..., 3:]) ** 2).sum(-1) * orientation[:, None]  # (B, T)
+    dq2 = dq2 * orientation_weight**2
     err = torch.sqrt(dp2 + dq2 + 1e-12) * step_mask  # (B, T)
     return err.sum(1) / step_mask.sum(1)
 
@@ -486,7 +491,9 @@ class TPTransformer(TrajectoryModel):
                     assert b.targets is not None
                     prior = self._prior_rows(b.task_cols, b.step_mask.shape[1])
                     pred = net(b.objects, b.object_mask, b.queries, b.step_mask, prior)
-                    per_demo = ade_per_demo(pred, b.targets, b.step_mask, b.orientation)
+                    per_demo = ade_per_demo(
+                        pred, b.targets, b.step_mask, b.orientation, p.orientation_weight
+                    )
                     loss = per_demo.sum() / len(idx)
                     loss.backward()
                     total += float(loss.detach()) * len(idx)
@@ -708,7 +715,9 @@ class TPTransformer(TrajectoryModel):
             {
                 "vocabulary": self.vocab_.to_json(),
                 "network": self.net_.cfg.to_json(),
-                "history": self.history_,
+                # the epochs' clock stays in the checkpoint and DVCLive: a run's record, not
+                # the model's, so the same params save the same bytes
+                "history": [{k: v for k, v in h.items() if k != "time_s"} for h in self.history_],
             },
             directory / "model.json",
         )
