@@ -15,7 +15,8 @@ up to the ensemble row; the later rows (2026-12-14) come from runs stopped once 
 seeds had answered and from one-off scripts (per-sub-task models, the ridge average), and
 are quoted in that session's closing note.
 
-Measured 2026-12-13 (manifest n15_v3t3, 40 epochs, 2 cores, ~150 s per seed and member;
+Measured 2026-12-13/14 (manifest n15_v3t3, 40 epochs, 2 cores, ~150 s per seed and member
+(d_model 64; ~220 s at 128);
 validation ADE in mm, mean over the three sub-tasks, then over the seeds; NDQ of the
 predictions, except the first session's rows, whose NDQ is the best epoch's):
 
@@ -39,6 +40,10 @@ predictions, except the first session's rows, whose NDQ is the best epoch's):
 | ±45°, offset_from_ridge, leave-one-out prior ¹  | 16.17 |       |       |        | 0.047   |
 | ridge baseline alone (for the two rows above)   | 16.15 | 12.44 | 13.06 | 13.88  | 0.044   |
 | mean of the ±45° model and ridge (not a model)  | 14.02 | 12.01 | 11.97 | 12.67  | 0.049   |
+| ±45°, weight_decay 0.05 (AdamW)                 | 14.83 | 14.43 | 12.40 | 13.89  | 0.056   |
+| ±45°, d_model 32, d_ff 128                      | 18.33 |       |       |        | 0.070   |
+| ±45°, lr 1e-3                                   | 16.55 |       |       |        | 0.068   |
+| **±45°, d_model 128, d_ff 512 (chosen)**        | 13.96 | 13.90 | 12.32 | **13.39** | 0.055 |
 
 ¹ branch `exp/offset-from-ridge` (not on main): the transformer learns the residual of a
 per-task ridge prior; with the leave-one-out prior (whose residuals on the training demos are
