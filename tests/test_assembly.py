@@ -392,14 +392,35 @@ def test_one_seed_end_to_end_in_a_temp_copy(tmp_path):
     assert report["n_demos"] == 63
 
 
-def _k_sweep() -> Any:
+def _bench_script(name: str) -> Any:
     import importlib.util
 
-    spec = importlib.util.spec_from_file_location("k_sweep", BENCH / "k_sweep.py")
+    spec = importlib.util.spec_from_file_location(name, BENCH / f"{name}.py")
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
+
+
+def _k_sweep() -> Any:
+    return _bench_script("k_sweep")
+
+
+def test_scene_noise_orientation_floor_is_zero_only_when_the_features_explain_it() -> None:
+    from tptraj.geometry import quat_about_axis
+
+    noise = _bench_script("scene_noise")
+    rng = np.random.default_rng(0)
+    yaw = rng.uniform(-0.3, 0.3, size=12)  # one heading per demo, turning over 5 steps
+    angles = yaw[:, None] * np.linspace(0.5, 1.0, 5)[None]
+    quats = quat_about_axis(np.array([0.0, 0.0, 1.0]), angles)  # (12, 5, 4)
+    flipped = np.where(rng.random((12, 5, 1)) < 0.5, -quats, quats)  # q and -q: one rotation
+    features = np.stack([yaw, np.ones(12)], axis=1)
+    mean = noise.loo_orientation(flipped, features, None)
+    assert mean > 0.05  # the headings differ and the mean cannot know them
+    # a near-linear function of a feature: the leave-one-out ridge all but recovers it
+    assert noise.loo_orientation(flipped, features, 1e-9) < 0.02 * mean
+    assert np.allclose(noise.sign_fixed(-quats)[..., 3], quats[..., 3])
 
 
 def test_k_sweep_gives_every_k_the_same_optimizer_steps() -> None:

@@ -3,8 +3,10 @@
     python benchmarks/assembly/val_sweep.py NAME SEEDS [key=value ...]
 
 e.g. `... offset 9871,9872,9873 output=offset_from_mean aug.angle_max_deg=360`. Keys are
-fields of the `models.tp_transformer` entry, or of `augment` with an `aug.` prefix; values
-are YAML. Run from the project root after `dvc repro benchmarks/assembly/dvc.yaml` (it reads
+fields of the `models.tp_transformer` entry, or of `augment` with an `aug.` prefix, or
+`import.position_only_types=[bolt, nut]` (what `import_poses.assembly.position_only_types`
+does: those types' orientations become unknown); values are YAML. Run from the project
+root after `dvc repro benchmarks/assembly/dvc.yaml` (it reads
 each seed's runs/<seed>/data/normalised and re-augments the train split itself). It trains
 on the train split, scores the validation demos only (the test demos are never read), prints
 one JSON line per seed and appends a summary line to --log.
@@ -44,12 +46,27 @@ predictions, except the first session's rows, whose NDQ is the best epoch's):
 | ±45°, d_model 32, d_ff 128                      | 18.33 |       |       |        | 0.070   |
 | ±45°, lr 1e-3                                   | 16.55 |       |       |        | 0.068   |
 | **±45°, d_model 128, d_ff 512 (chosen)**        | 13.96 | 13.90 | 12.32 | **13.39** | 0.055 |
+| d128: bolt and nut orientations hidden          | 14.53 |       |       |        | 0.059   |
+| d128: object_pointer position head ²            | 15.01 |       |       |        | 0.041   |
+| d128: exponential moving average of weights ³   | 14.13 |       |       |        | 0.054   |
+| d_model 192, d_ff 768                           | 15.19 |       |       |        | 0.044   |
+| d128: dropout 0.2                               | 15.18 |       |       |        | 0.063   |
+| d128: gripper_orientation: keep                 | 14.80 |       |       |        | 0.053   |
+| d128: test-time rotations, ±20°, 5 angles ⁴     | 13.84 |       |       |        | 0.052   |
 
 ¹ branch `exp/offset-from-ridge` (not on main): the transformer learns the residual of a
 per-task ridge prior; with the leave-one-out prior (whose residuals on the training demos are
 as large as on new ones) the best epoch is the first — the network adds nothing to the linear
 model, while on its own it beats ridge on action_0 (13.9 against 21.5 mm on seed 9871). The
 plain average of the two independent models is 1.2 mm better than either: their errors differ.
+² branch `exp/object-pointer`: every step attends over the objects and is anchored at a
+learned convex combination of their positions and the mean pose; the head adds an offset.
+³ branch `exp/ema`: `ema_decay: 0.99`, the average is validated and kept; the cosine schedule
+already ends at a low rate, so the average is close to the last weights.
+⁴ a one-off probe (not this script): the same trained model, its validation scenes turned by
+−20…20° about the vertical through the objects' centroid, the predictions turned back and
+averaged (±10°: 13.89; ±30°: 13.95; ±45°: 14.49; pivot at the predicted path's centroid:
+13.80): the augmented model is already close to rotation-equivariant there.
 
 The noise floor: on seed 9871 the three training seeds of the ±30° variant alone give 15.12,
 16.20 and 14.42 mm, so single-seed differences under ~1 mm mean nothing; ±45° was adopted
@@ -62,6 +79,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -91,6 +109,15 @@ def ensemble_mean(predictions: list[pd.DataFrame]) -> pd.DataFrame:
     quats = np.concatenate([p[QUAT].to_numpy() for p in predictions])
     out[QUAT] = quat_mean_grouped(quats, np.tile(np.arange(rows), len(predictions)), rows)
     return out
+
+
+def without_orientation(demos: DemoSet, object_types: list[str]) -> DemoSet:
+    """`demos` with the orientation of every object of `object_types` unknown (identity)."""
+    scenes = demos.scenes.copy()
+    hidden = scenes["object_type"].isin(object_types).to_numpy()
+    scenes.loc[hidden, "has_orientation"] = False
+    scenes.loc[hidden, QUAT] = (0.0, 0.0, 0.0, 1.0)
+    return replace(demos, scenes=scenes)
 
 
 def val_scores(pred: pd.DataFrame, val: DemoSet) -> dict[str, dict[str, float]]:
@@ -124,8 +151,12 @@ def main() -> None:
     args = ap.parse_args()
     params = yaml.safe_load((HERE / "params.yaml").read_text())
     entry, aug_entry = dict(params["models"]["tp_transformer"]), dict(params["augment"])
+    position_only: list[str] = []
     for item in args.overrides:
         key, _, value = item.partition("=")
+        if key == "import.position_only_types":
+            position_only = list(yaml.safe_load(value))
+            continue
         target = aug_entry if key.startswith("aug.") else entry
         target[key.removeprefix("aug.")] = yaml.safe_load(value)
     model_params = TransformerParams.model_validate(entry)
@@ -135,7 +166,10 @@ def main() -> None:
     rows = []
     for seed in (int(s) for s in args.seeds.split(",")):
         run = HERE / params["benchmark"]["runs"] / str(seed) / "data" / "normalised"
-        normalised = DemoSet.read(run, NormStats.from_json(io.read_json(run / "stats.json")))
+        normalised = without_orientation(
+            DemoSet.read(run, NormStats.from_json(io.read_json(run / "stats.json"))),
+            position_only,
+        )
         train = augment_demos(normalised, aug, up, np.random.default_rng(aug.seed))
         val = normalised.split("val")
         started = time.perf_counter()
