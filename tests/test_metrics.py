@@ -7,8 +7,16 @@ import pandas as pd
 import pytest
 
 from tptraj.data import DemoSet, trajectories_frame
+from tptraj.diagnostics import timing_and_path
 from tptraj.geometry import ndq, quat_about_axis
-from tptraj.metrics import ade, ade_table, score_demos, scoreboard, summarise, trajectory_metrics
+from tptraj.metrics import (
+    ade,
+    ade_table,
+    score_demos,
+    scoreboard,
+    summarise,
+    trajectory_metrics,
+)
 
 
 def test_ndq_of_opposite_sign_is_zero_and_hand_values() -> None:
@@ -30,6 +38,24 @@ def test_ade_identical_and_hand_case() -> None:
 
 def _poses(p: np.ndarray) -> np.ndarray:
     return np.concatenate([p, np.tile([0.0, 0.0, 0.0, 1.0], (len(p), 1))], axis=1)
+
+
+def test_timing_and_path_separates_a_late_prediction_from_an_offset_one() -> None:
+    t = np.arange(50, dtype=np.float64)
+    truth = np.stack([10.0 * t, np.zeros(50), np.zeros(50)], axis=1)  # 10 mm per step along x
+    late = np.vstack([truth[:3], truth[:-3]])  # the same path, three steps behind
+    got = timing_and_path(late, truth)
+    assert got["path_mm"] == 0.0  # every predicted point lies on the true path
+    assert np.isclose(got["ade_mm"], 30.0 * 47 / 50)  # 30 mm behind, after its 3 first steps
+    assert np.isclose(got["along_mm"], got["ade_mm"]) and got["cross_mm"] == 0.0
+    beside = truth + np.array([0.0, 5.0, 0.0])  # on time, 5 mm to the side
+    got = timing_and_path(beside, truth)
+    assert np.isclose(got["path_mm"], 5.0) and np.isclose(got["cross_mm"], 5.0)
+    assert got["along_mm"] == 0.0
+    still = np.zeros((4, 3))  # the truth never moves: no direction to split along
+    assert np.isnan(timing_and_path(still + 1.0, still)["along_mm"])
+    with pytest.raises(ValueError, match=r"\(T ≥ 2, 3\)"):
+        timing_and_path(np.zeros((5, 3)), np.zeros((4, 3)))
 
 
 def test_trajectory_metrics_start_end_and_na_orientation() -> None:
