@@ -53,6 +53,11 @@ predictions, except the first session's rows, whose NDQ is the best epoch's):
 | d128: dropout 0.2                               | 15.18 |       |       |        | 0.063   |
 | d128: gripper_orientation: keep                 | 14.80 |       |       |        | 0.053   |
 | d128: test-time rotations, ±20°, 5 angles ⁴     | 13.84 |       |       |        | 0.052   |
+| d128, training seed 1 ⁵                         | 14.17 | 14.36 | 12.66 | 13.73  | 0.050   |
+| d128, training seed 2 ⁵                         | 13.48 | 14.27 | 13.07 | 13.61  | 0.055   |
+| d128: ensemble of training seeds 0, 1, 2 ⁵      | 13.32 | 13.20 | 12.20 | 12.91  | 0.050   |
+| d128 ensemble of 3 and ridge, averaged ⁵        | 13.50 | 11.65 | 11.87 | 12.34  | 0.046   |
+| d128 (seed 0) and ridge, averaged ⁵             | 13.83 | 11.97 | 11.85 | 12.55  | 0.048   |
 
 ¹ branch `exp/offset-from-ridge` (not on main): the transformer learns the residual of a
 per-task ridge prior; with the leave-one-out prior (whose residuals on the training demos are
@@ -67,6 +72,9 @@ already ends at a low rate, so the average is close to the last weights.
 −20…20° about the vertical through the objects' centroid, the predictions turned back and
 averaged (±10°: 13.89; ±30°: 13.95; ±45°: 14.49; pivot at the predicted path's centroid:
 13.80): the augmented model is already close to rotation-equivariant there.
+⁵ a one-off script (the same members as `--members 3`, their predictions kept): the
+ensemble gains 0.5 mm on the chosen single model (seed 0) for 3x the training; even averaged
+with ridge (not a model), the validation score stays above 12 mm.
 
 The noise floor: on seed 9871 the three training seeds of the ±30° variant alone give 15.12,
 16.20 and 14.42 mm, so single-seed differences under ~1 mm mean nothing; ±45° was adopted
