@@ -195,7 +195,8 @@ def test_object_order_does_not_change_the_prediction() -> None:
     assert diff < 1e-5
 
 
-def test_padded_positions_change_neither_loss_nor_valid_outputs() -> None:
+@pytest.mark.parametrize("stride", [1, 3])
+def test_padded_positions_change_neither_loss_nor_valid_outputs(stride: int) -> None:
     train, _ = normalised_sets(2, 1)
     vocab = vocabulary_of(train)
     batch = encode(train, vocab)
@@ -203,7 +204,7 @@ def test_padded_positions_change_neither_loss_nor_valid_outputs() -> None:
     # two tasks of 12 and 16 steps with 2 and 3 objects: both kinds of padding occur
     assert (~batch.step_mask).any() and (~batch.object_mask).any()
     torch.manual_seed(0)
-    params = TransformerParams.model_validate(TINY)
+    params = TransformerParams.model_validate({**TINY, "decoder_stride": stride})
     net = TPTransformerNet(NetworkConfig.from_params(params, vocab)).eval()
 
     def run(
@@ -225,6 +226,36 @@ def test_padded_positions_change_neither_loss_nor_valid_outputs() -> None:
     # and the check has teeth: a real object changes the valid outputs
     objects[0, 0, 0] += 1.0
     assert not torch.allclose(run(objects, queries, targets)[0][valid], pred0[valid])
+
+
+def test_decoder_stride_interpolates_between_anchors_whatever_the_batch() -> None:
+    train, _ = normalised_sets(2, 1)
+    vocab = vocabulary_of(train)
+    batch = encode(train, vocab)
+    torch.manual_seed(0)
+    params = TransformerParams.model_validate({**TINY, "decoder_stride": 3})
+    net = TPTransformerNet(NetworkConfig.from_params(params, vocab)).eval()
+    assert [net.n_anchors(n) for n in (1, 3, 4, 12, 16)] == [1, 2, 2, 5, 6]
+    with torch.no_grad():
+        hidden = net.head.weight.clone()
+        net.head.weight.copy_(torch.randn(hidden.shape))  # a head that is not all zero
+        pred = net(batch.objects, batch.object_mask, batch.queries, batch.step_mask)
+    # positions (no prior: the head's output) are linear between anchors 0, 3, 6, ...
+    p = pred[..., :3]
+    assert torch.allclose(p[:, 1], (2 * p[:, 0] + p[:, 3]) / 3, atol=1e-6)
+    assert torch.allclose(p[:, 5], (p[:, 3] + 2 * p[:, 6]) / 3, atol=1e-6)
+    assert not torch.allclose(p[:, 3], p[:, 0], atol=1e-3)  # the anchors differ
+    # a 12-step demo (anchors up to step 12) gives the same steps alone as beside 16-step ones
+    short = int(torch.nonzero(batch.step_mask.sum(1) == 12)[0])
+    with torch.no_grad():
+        alone = net(
+            batch.objects[short : short + 1, :2],
+            batch.object_mask[short : short + 1, :2],
+            batch.queries[short : short + 1, :12],
+            batch.step_mask[short : short + 1, :12],
+        )
+    assert bool(batch.object_mask[short, :2].all()) and not bool(batch.object_mask[short, 2])
+    assert torch.allclose(alone[0], pred[short, :12], atol=1e-6)
 
 
 def test_orientation_weight_scales_only_the_quaternion_term() -> None:
@@ -376,9 +407,10 @@ def test_unknown_object_type_is_a_clear_error() -> None:
 # --- the array fast path ---------------------------------------------------------------------
 
 
-def test_array_fast_path_matches_predict_and_the_full_forward() -> None:
+@pytest.mark.parametrize("stride", [1, 2])
+def test_array_fast_path_matches_predict_and_the_full_forward(stride: int) -> None:
     train, val = normalised_sets(3, 2)
-    model = tiny_model(causal=True).fit(train, val, np.random.default_rng(4))
+    model = tiny_model(causal=True, decoder_stride=stride).fit(train, val, np.random.default_rng(4))
     world = val.to_world().without_trajectories()
     tables = model.predict(world)
     for task, group in world.index.groupby("task"):

@@ -58,6 +58,10 @@ predictions, except the first session's rows, whose NDQ is the best epoch's):
 | d128: ensemble of training seeds 0, 1, 2 ⁵      | 13.32 | 13.20 | 12.20 | 12.91  | 0.050   |
 | d128 ensemble of 3 and ridge, averaged ⁵        | 13.50 | 11.65 | 11.87 | 12.34  | 0.046   |
 | d128 (seed 0) and ridge, averaged ⁵             | 13.83 | 11.97 | 11.85 | 12.55  | 0.048   |
+| d128: lr 4e-3 (2e-3 kept)                       | 15.50 |       |       |        | 0.053   |
+| d128: decoder_stride 2 (2.2x faster training)   | 14.10 | 14.05 | 12.62 | 13.59  | 0.051   |
+| d128: decoder_stride 2, ensemble of 3 ⁶          | 13.56 | 13.75 | 12.38 | 13.23  | 0.046   |
+| d128: aug.mix_fraction 0.5 (branch `exp/mix`) ⁷  | 14.48 | 14.36 |       |        | 0.058   |
 
 ¹ branch `exp/offset-from-ridge` (not on main): the transformer learns the residual of a
 per-task ridge prior; with the leave-one-out prior (whose residuals on the training demos are
@@ -75,6 +79,12 @@ averaged (±10°: 13.89; ±30°: 13.95; ±45°: 14.49; pivot at the predicted pa
 ⁵ a one-off script (the same members as `--members 3`, their predictions kept): the
 ensemble gains 0.5 mm on the chosen single model (seed 0) for 3x the training; even averaged
 with ridge (not a model), the validation score stays above 12 mm.
+⁶ `--members 3` (members differ in their training seed only, as in the
+`tp_transformer_ensemble` model): 1.3x the single stride-1 model's training for −0.16 mm;
+at stride 1 an ensemble of 3 gains 0.48 mm for 3x.
+⁷ half of the copies are first mixed with another train demo of the same sub-task (positions
+lerped, quaternions slerped, one weight uniform in [0, 1)) and then rotated: worse on both
+seeds, so not merged.
 
 The noise floor: on seed 9871 the three training seeds of the ±30° variant alone give 15.12,
 16.20 and 14.42 mm, so single-seed differences under ~1 mm mean nothing; ±45° was adopted
@@ -99,24 +109,14 @@ from schemas.params.prep import AugmentParams
 from schemas.params.transformer import TransformerParams
 from tptraj import io
 from tptraj.data import DemoSet
-from tptraj.geometry import ndq, quat_mean_grouped
+from tptraj.geometry import ndq
+from tptraj.models.ensemble import ensemble_mean
 from tptraj.models.transformer import TPTransformer
 from tptraj.prep.augment import augment_demos
 from tptraj.prep.normalise import NormStats
 
 HERE = Path(__file__).resolve().parent
 XYZ, QUAT = ["x", "y", "z"], ["qx", "qy", "qz", "qw"]
-
-
-def ensemble_mean(predictions: list[pd.DataFrame]) -> pd.DataFrame:
-    """The members' mean prediction: positions averaged, quaternions sign-aligned to the
-    first member's, averaged and renormalised (rows in the same order in every member)."""
-    out = predictions[0].copy()
-    out[XYZ] = np.mean([p[XYZ].to_numpy() for p in predictions], axis=0)
-    rows = len(out)  # each row's members form one group, the first member first
-    quats = np.concatenate([p[QUAT].to_numpy() for p in predictions])
-    out[QUAT] = quat_mean_grouped(quats, np.tile(np.arange(rows), len(predictions)), rows)
-    return out
 
 
 def without_orientation(demos: DemoSet, object_types: list[str]) -> DemoSet:

@@ -83,6 +83,10 @@ class TransformerParams(ParamsSection):
     dropout: float = Field(default=float(_D["dropout"]), ge=0, lt=1)
     # False: every step attends to every step (the thesis decodes all steps at once)
     causal: bool = bool(_D["causal"])
+    # the decoder gets one token per `decoder_stride` steps and the steps between are
+    # interpolated linearly (1: one token per step, the thesis): ~s times less decoder work
+    # for trajectories sampled faster than they change
+    decoder_stride: int = Field(default=1, ge=1)
     # "pose": the head outputs the pose (thesis). "offset_from_mean": the head's output is
     # added to the per-task, per-step mean pose of the training trajectories (quaternion
     # renormalised) and starts at zero, so training starts from the mean baseline and the
@@ -130,3 +134,11 @@ class TransformerParams(ParamsSection):
                 f"d_model must be even for the sinusoidal encoding, got {self.d_model}"
             )
         return self
+
+
+class TransformerEnsembleParams(ParamsSection):
+    """`models.tp_transformer_ensemble`: `members` TP-Transformers of one configuration that
+    differ only in their training seed (a deep ensemble); the prediction is their mean."""
+
+    members: int = Field(default=3, ge=2)
+    model: TransformerParams = TransformerParams()

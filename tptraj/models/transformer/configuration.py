@@ -112,6 +112,8 @@ class NetworkConfig:
     d_ff: int
     dropout: float
     causal: bool
+    # default 1: models saved before the stride existed load unchanged
+    decoder_stride: int = 1
 
     @classmethod
     def from_params(cls, params: TransformerParams, vocabulary: Vocabulary) -> NetworkConfig:
@@ -124,6 +126,7 @@ class NetworkConfig:
             d_ff=params.d_ff,
             dropout=params.dropout,
             causal=params.causal,
+            decoder_stride=params.decoder_stride,
         )
 
     def to_json(self) -> dict[str, Any]:

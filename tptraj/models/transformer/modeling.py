@@ -10,17 +10,26 @@ with q normalised to unit length.
 Masks are boolean, True = a real token: `object_mask` (B, O) marks real objects (scenes
 have different object counts), `step_mask` (B, T) marks real steps (tasks have different
 lengths). Padded tokens are never attended to, so their values cannot reach a real output.
+
+With `decoder_stride` s > 1 the decoder gets one token per s steps only (steps 0, s, 2s, …,
+up to the first multiple of s at or past a demo's last step: its "anchors", J of them) and
+the steps between two anchors are interpolated linearly; the decoder's cost falls ~s-fold
+(its self-attention ~s²-fold). A demo's anchors depend on its own length only, so its
+prediction does not depend on what it is batched with.
 """
 
 from __future__ import annotations
 
 import math
+from typing import TypeVar
 
 import torch
 import torch.nn.functional as F
 from torch import nn
 
 from tptraj.models.transformer.configuration import NetworkConfig
+
+Count = TypeVar("Count", int, torch.Tensor)  # a step count, or a tensor of them
 
 
 def sinusoidal_encoding(n_steps: int, d_model: int) -> torch.Tensor:
@@ -153,9 +162,10 @@ class TPTransformerNet(nn.Module):
             f"expected {self.cfg.token_width}"
         )
         memory, object_allowed = self.encode_scene(objects, object_mask)
-        step_allowed = self.step_attention(step_mask)
-        x = self.first_decoder_layer.self_block(self.decoder_input(queries), step_allowed)
-        return self.decode(x, step_allowed, memory, object_allowed, prior)
+        step_allowed = self.step_attention(self.anchor_mask(step_mask))
+        x = self.decoder_input(self.anchor_queries(queries))
+        x = self.first_decoder_layer.self_block(x, step_allowed)
+        return self.decode(x, step_allowed, memory, object_allowed, queries.shape[1], prior)
 
     @property
     def first_decoder_layer(self) -> DecoderLayer:
@@ -178,9 +188,43 @@ class TPTransformerNet(nn.Module):
             memory = layer(memory, object_allowed)
         return self.encoder_norm(memory), object_allowed
 
+    # --- decoder anchors (decoder_stride): identities when the stride is 1 ---
+
+    def n_anchors(self, n_steps: Count) -> Count:
+        """Decoder tokens J for n_steps steps (an int, or a tensor of them): steps 0, s, …,
+        ceil((n_steps − 1) / s)·s."""
+        return -(-(n_steps - 1) // self.cfg.decoder_stride) + 1
+
+    def anchor_queries(self, queries: torch.Tensor) -> torch.Tensor:
+        # queries (B, T, F) -> (B, J, F); every step's token is the same (type, task, zero
+        # pose): the step is told by the positional encoding alone
+        if self.cfg.decoder_stride == 1:
+            return queries
+        return queries[:, :1].expand(-1, self.n_anchors(queries.shape[1]), -1)
+
+    def anchor_mask(self, step_mask: torch.Tensor) -> torch.Tensor:
+        # step_mask (B, T) -> (B, J): the anchors that a demo's real steps interpolate from
+        if self.cfg.decoder_stride == 1:
+            return step_mask
+        needed = self.n_anchors(step_mask.sum(dim=1, keepdim=True))  # (B, 1)
+        j = torch.arange(self.n_anchors(step_mask.shape[1]), device=step_mask.device)
+        return j[None] < needed  # (B, J)
+
+    def upsample(self, x: torch.Tensor, n_steps: int) -> torch.Tensor:
+        # x (B, J, C) at the anchors -> (B, n_steps, C), linear between neighbouring anchors
+        s = self.cfg.decoder_stride
+        if s == 1:
+            return x
+        t = torch.arange(n_steps, device=x.device)
+        left = torch.clamp(t // s, max=x.shape[1] - 1)
+        right = torch.clamp(left + 1, max=x.shape[1] - 1)
+        w = ((t % s).to(x.dtype) / s)[None, :, None]  # (1, T, 1)
+        return x[:, left] * (1 - w) + x[:, right] * w
+
     def step_attention(self, step_mask: torch.Tensor) -> torch.Tensor | None:
-        """(B, 1 | T, T) allowed self-attention between steps; None when every step is real
-        and attention is bidirectional (the fused attention kernel then applies)."""
+        """(B, 1 | T, T) allowed self-attention between decoder tokens (steps, or anchors:
+        pass `anchor_mask(step_mask)`); None when every token is real and attention is
+        bidirectional (the fused attention kernel then applies)."""
         t = step_mask.shape[1]
         allowed: torch.Tensor | None = None if bool(step_mask.all()) else step_mask[:, None, :]
         if self.cfg.causal:
@@ -189,10 +233,12 @@ class TPTransformerNet(nn.Module):
         return allowed
 
     def decoder_input(self, queries: torch.Tensor) -> torch.Tensor:
-        # queries (B, T, F) -> (B, T, D): the shared embedding plus the sinusoidal encoding
+        # queries (B, J, F) from anchor_queries -> (B, J, D): the shared embedding plus the
+        # sinusoidal encoding of each token's step (j · decoder_stride)
+        s = self.cfg.decoder_stride
         x = self.embed(queries)
-        pe = sinusoidal_encoding(queries.shape[1], self.cfg.d_model).to(x.device, x.dtype)
-        return self.drop(x + pe[None])
+        pe = sinusoidal_encoding(queries.shape[1] * s, self.cfg.d_model)[::s]
+        return self.drop(x + pe[None].to(x.device, x.dtype))
 
     def decode(
         self,
@@ -200,15 +246,17 @@ class TPTransformerNet(nn.Module):
         step_allowed: torch.Tensor | None,
         memory: torch.Tensor,
         object_allowed: torch.Tensor,
+        n_steps: int,
         prior: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        # x (B | 1, T, D) after the first decoder layer's self-attention block -> (B, T, 7)
+        # x (B | 1, J, D) after the first decoder layer's self-attention block -> (B, T, 7),
+        # T = n_steps
         x = self.first_decoder_layer.scene_block(
             x.expand(memory.shape[0], -1, -1), memory, object_allowed
         )
         for dec in self.decoder[1:]:
             x = dec(x, memory, step_allowed, object_allowed)
-        out = self.head(self.decoder_norm(x))
+        out = self.upsample(self.head(self.decoder_norm(x)), n_steps)
         if prior is not None:
             out = out + prior
         q = F.normalize(out[..., 3:], dim=-1, eps=1e-8)

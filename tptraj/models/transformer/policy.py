@@ -663,7 +663,7 @@ class TPTransformer(TrajectoryModel):
                     memory, allowed = net.encode_scene(objects[idx].to(dtype), object_mask[idx])
                     prior = self._prior_rows(torch.tensor([int(task_col)]), int(length))
                     prior = None if prior is None else prior.to(dtype)
-                    pred = net.decode(stream, step_allowed, memory, allowed, prior)  # (G, T, 7)
+                    pred = net.decode(stream, step_allowed, memory, allowed, int(length), prior)
                     out[idx.numpy(), :length] = pred.to(torch.float64).numpy()
         return out
 
@@ -681,15 +681,16 @@ class TPTransformer(TrajectoryModel):
     def _query_stream(
         self, net: TPTransformerNet, task_col: int, length: int
     ) -> tuple[torch.Tensor, torch.Tensor | None]:
-        """The first decoder block's output (1, T, D) for one task and length, and the step
+        """The first decoder block's output (1, J, D) for one task and length, and the step
         attention mask, cached: they depend on neither the scene nor the batch."""
         key = (id(net), task_col, length)
         if key not in self._inference_cache:
             queries = query_tokens(self.vocab_, np.array([task_col]), length)
             dtype = next(net.parameters()).dtype
             with torch.inference_mode():
-                step_allowed = net.step_attention(torch.ones(1, length, dtype=torch.bool))
-                x = net.decoder_input(torch.from_numpy(queries).to(dtype))
+                real = torch.ones(1, length, dtype=torch.bool)
+                step_allowed = net.step_attention(net.anchor_mask(real))
+                x = net.decoder_input(net.anchor_queries(torch.from_numpy(queries).to(dtype)))
                 stream = net.first_decoder_layer.self_block(x, step_allowed)
             self._inference_cache[key] = (stream, step_allowed)
         cached = self._inference_cache[key]

@@ -1,0 +1,87 @@
+"""tp_transformer_ensemble: the mean of members that differ only in their seed; resume."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+
+from schemas.params.transformer import TransformerEnsembleParams, TransformerParams
+from tests.test_transformer import TINY, normalised_sets
+from tptraj.models.ensemble import TPTransformerEnsemble, ensemble_mean
+from tptraj.models.protocol import FitContext
+from tptraj.models.transformer import TPTransformer
+
+torch.set_num_threads(1)
+MEMBER = {**TINY, "max_epochs": 3, "dropout": 0.1}
+
+
+def ensemble(members: int = 2) -> TPTransformerEnsemble:
+    return TPTransformerEnsemble(
+        TransformerEnsembleParams.model_validate({"members": members, "model": MEMBER})
+    )
+
+
+def test_the_ensemble_predicts_the_mean_of_its_members() -> None:
+    train, val = normalised_sets(3, 2)
+    request = val.without_trajectories()
+    pred = ensemble(2).fit(train, val, np.random.default_rng(3)).predict(request)
+    # the same members, trained by hand with the seeds the ensemble draws
+    seeds = np.random.default_rng(3).integers(2**62, size=2)
+    params = TransformerParams.model_validate(MEMBER)
+    alone = [
+        TPTransformer(params).fit(train, val, np.random.default_rng(s)).predict(request)
+        for s in seeds
+    ]
+    xyz = ["x", "y", "z"]
+    gap = np.abs(alone[0][xyz].to_numpy() - alone[1][xyz].to_numpy()).max()
+    assert gap > 1e-3  # the members differ, so the mean is not one of them
+    np.testing.assert_allclose(
+        pred[xyz].to_numpy(), (alone[0][xyz].to_numpy() + alone[1][xyz].to_numpy()) / 2, atol=1e-9
+    )
+    # predict() renormalises each member's float32 quaternions in float64 first: ~1e-8 apart
+    pd.testing.assert_frame_equal(pred, ensemble_mean(alone), atol=1e-6, rtol=0)
+
+
+def test_ensemble_mean_averages_quaternions_across_the_double_cover() -> None:
+    s, c = np.sin(np.pi / 8), np.cos(np.pi / 8)  # 45° about z
+    rows = {"demo_id": ["a", "a"], "step": [0, 1], "t": [0.0, 0.08], "y": 0.0, "z": 0.0}
+    a = pd.DataFrame({**rows, "x": [0.0, 2.0], "qx": 0.0, "qy": 0.0, "qz": s, "qw": c})
+    # b stores the same rotation as −q: a naive mean would cancel to zero
+    b = pd.DataFrame({**rows, "x": [4.0, 6.0], "qx": 0.0, "qy": 0.0, "qz": -s, "qw": -c})
+    out = ensemble_mean([a, b])
+    np.testing.assert_allclose(out["x"], [2.0, 4.0])
+    quat = ["qx", "qy", "qz", "qw"]
+    np.testing.assert_allclose(out[quat].to_numpy(), a[quat].to_numpy(), atol=1e-12)
+    with pytest.raises(ValueError, match="prediction 1 has other rows"):
+        ensemble_mean([a, b.iloc[::-1].reset_index(drop=True)])
+
+
+def test_an_interrupted_ensemble_resumes_in_the_member_it_was_training(tmp_path) -> None:
+    train, val = normalised_sets(3, 2)
+    request = val.without_trajectories()
+    full = ensemble(2).fit(train, val, np.random.default_rng(5), FitContext(run_dir=tmp_path / "a"))
+
+    class Interrupt(Exception):
+        pass
+
+    calls: list[int] = []
+
+    def interrupt(epoch: int) -> None:
+        calls.append(epoch)
+        if len(calls) == 5:  # member 1's second epoch
+            raise Interrupt
+
+    run = tmp_path / "b"
+    with pytest.raises(Interrupt):
+        ensemble(2).fit(
+            train, val, np.random.default_rng(5), FitContext(run_dir=run, on_epoch_end=interrupt)
+        )
+    epochs: list[int] = []
+    resumed = ensemble(2).fit(
+        train, val, np.random.default_rng(5), FitContext(run_dir=run, on_epoch_end=epochs.append)
+    )
+    assert epochs == [3]  # member 0 was done, member 1 went on from its checkpoint
+    assert sorted(p.name for p in run.iterdir()) == ["member_0", "member_1"]
+    pd.testing.assert_frame_equal(resumed.predict(request), full.predict(request), atol=0, rtol=0)
