@@ -269,6 +269,10 @@ def test_orientation_weight_scales_only_the_quaternion_term() -> None:
     heavy = ade_per_demo(pred, target, step_mask, orientation, orientation_weight=2.0)
     assert float(thesis[0]) == pytest.approx(0.5, abs=1e-5)  # sqrt(0.09 + 0.16)
     assert float(heavy[0]) == pytest.approx((0.09 + 4 * 0.16) ** 0.5, abs=1e-5)
+    separate = ade_per_demo(pred, target, step_mask, orientation, 2.0, "separate")
+    assert float(separate[0]) == pytest.approx(0.3 + 2 * 0.4, abs=1e-5)  # ‖Δp‖ + w‖Δq‖
+    without = ade_per_demo(pred, target, step_mask, ~orientation, 2.0, "separate")
+    assert float(without[0]) == pytest.approx(0.3, abs=1e-5)  # position-only demo
     pred[0, :, 3] = 0.0  # no orientation error: the weight changes nothing
     assert torch.allclose(
         ade_per_demo(pred, target, step_mask, orientation, orientation_weight=5.0),

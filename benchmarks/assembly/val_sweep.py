@@ -61,7 +61,11 @@ predictions, except the first session's rows, whose NDQ is the best epoch's):
 | d128: lr 4e-3 (2e-3 kept)                       | 15.50 |       |       |        | 0.053   |
 | d128: decoder_stride 2 (2.2x faster training)   | 14.10 | 14.05 | 12.62 | 13.59  | 0.051   |
 | d128: decoder_stride 2, ensemble of 3 ⁶          | 13.56 | 13.75 | 12.38 | 13.23  | 0.046   |
+| d128: decoder_stride 2, 80 epochs (best: 35th)  | 15.00 |       |       |        | 0.060   |
 | d128: aug.mix_fraction 0.5 (branch `exp/mix`) ⁷  | 14.48 | 14.36 |       |        | 0.058   |
+| d128: orientation_loss: separate                | 13.93 | 14.67 | 12.30 | 13.63  | 0.046   |
+| d128: linear_skip (branch `exp/linear-skip`) ⁸   | 16.16 |       |       |        | 0.059   |
+| d128: orientation = the per-step mean ⁹         | 15.18 |       |       |        | 0.062   |
 
 ¹ branch `exp/offset-from-ridge` (not on main): the transformer learns the residual of a
 per-task ridge prior; with the leave-one-out prior (whose residuals on the training demos are
@@ -85,6 +89,14 @@ at stride 1 an ensemble of 3 gains 0.48 mm for 3x.
 ⁷ half of the copies are first mixed with another train demo of the same sub-task (positions
 lerped, quaternions slerped, one weight uniform in [0, 1)) and then rotated: worse on both
 seeds, so not merged.
+⁸ a per-task, per-step, per-object-type linear map of each object's pose token, added to the
+output and trained jointly (ridge inside the network): action_0 goes to 19.0 mm from 12.2,
+near ridge's 21.5; the network turns ridge-like instead of combining the two.
+⁹ branch `exp/orientation-mean`: the network predicts positions only (positions-only loss)
+and the orientation is the training demos' per-step mean: worse on both counts on validation,
+although the mean's test NDQ (0.032) is better than the network's (0.050): with 3 validation
+demos per sub-task, NDQ differences between seeds are large. Learning the orientation also
+helps the positions.
 
 The noise floor: on seed 9871 the three training seeds of the ±30° variant alone give 15.12,
 16.20 and 14.42 mm, so single-seed differences under ~1 mm mean nothing; ±45° was adopted

@@ -97,6 +97,9 @@ class TransformerParams(ParamsSection):
     # units: 1 is thesis eq. 3.8; larger values stop positions (≈ 0.1 per 10 mm at a 100 mm
     # scale) from drowning orientation errors of a few degrees (≈ 0.03)
     orientation_weight: float = Field(default=1.0, gt=0)
+    # "joint": eq. 3.8's one root over both terms; "separate": ‖Δp‖ + w‖Δq‖, so orientation
+    # keeps its full gradient where the position error is much larger
+    orientation_loss: Literal["joint", "separate"] = "joint"
     lr: float = Field(default=float(_D["lr"]), gt=0)
     lr_schedule: Literal["constant", "cosine"] = "cosine"
     warmup_epochs: int = Field(default=int(_D["warmup_epochs"]), ge=0)

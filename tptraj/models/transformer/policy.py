@@ -231,16 +231,25 @@ def ade_per_demo(
     step_mask: torch.Tensor,
     orientation: torch.Tensor,
     orientation_weight: float = 1.0,
+    orientation_loss: str = "joint",
 ) -> torch.Tensor:
-    """Thesis eq. 3.8 per demo over its valid steps: mean_t sqrt(‖Δp‖² + w²‖Δq‖²), w = 1 there.
+    """Thesis eq. 3.8 per demo over its valid steps: mean_t sqrt(‖Δp‖² + w²‖Δq‖²), w = 1 there
+    (`orientation_loss` "joint"); "separate": mean_t (‖Δp‖ + w‖Δq‖).
 
-    pred, target (B, T, 7); step_mask (B, T); orientation (B,) — False drops the ‖Δq‖² term.
+    pred, target (B, T, 7); step_mask (B, T); orientation (B,) — False drops the ‖Δq‖ term.
     Returns (B,). The 1e-12 keeps the gradient finite where a step is matched exactly.
     """
     dp2 = ((pred[..., :3] - target[..., :3]) ** 2).sum(-1)  # (B, T)
     dq2 = ((pred[..., 3:] - target[..., 3:]) ** 2).sum(-1) * orientation[:, None]  # (B, T)
-    dq2 = dq2 * orientation_weight**2
-    err = torch.sqrt(dp2 + dq2 + 1e-12) * step_mask  # (B, T)
+    if orientation_loss == "joint":
+        err = torch.sqrt(dp2 + dq2 * orientation_weight**2 + 1e-12)  # (B, T)
+    elif orientation_loss == "separate":
+        # the joint root lets ‖Δq‖ ≪ ‖Δp‖ steps give orientation almost no gradient
+        dq = torch.sqrt(dq2 + 1e-12) * orientation[:, None]
+        err = torch.sqrt(dp2 + 1e-12) + orientation_weight * dq
+    else:
+        raise ValueError(f"orientation_loss: expected 'joint' or 'separate', got {orientation_loss!r}")
+    err = err * step_mask
     return err.sum(1) / step_mask.sum(1)
 
 
@@ -492,7 +501,12 @@ class TPTransformer(TrajectoryModel):
                     prior = self._prior_rows(b.task_cols, b.step_mask.shape[1])
                     pred = net(b.objects, b.object_mask, b.queries, b.step_mask, prior)
                     per_demo = ade_per_demo(
-                        pred, b.targets, b.step_mask, b.orientation, p.orientation_weight
+                        pred,
+                        b.targets,
+                        b.step_mask,
+                        b.orientation,
+                        p.orientation_weight,
+                        p.orientation_loss,
                     )
                     loss = per_demo.sum() / len(idx)
                     loss.backward()
