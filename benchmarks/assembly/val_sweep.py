@@ -64,6 +64,7 @@ predictions, except the first session's rows, whose NDQ is the best epoch's):
 | d128: decoder_stride 2, 80 epochs (best: 35th)  | 15.00 |       |       |        | 0.060   |
 | d128: aug.mix_fraction 0.5 (branch `exp/mix`) ⁷  | 14.48 | 14.36 |       |        | 0.058   |
 | d128: orientation_loss: separate                | 13.93 | 14.67 | 12.30 | 13.63  | 0.046   |
+| d128: orientation_loss: separate, weight 2      | 15.15 |       |       |        | 0.046   |
 | d128: linear_skip (branch `exp/linear-skip`) ⁸   | 16.16 |       |       |        | 0.059   |
 | d128: orientation = the per-step mean ⁹         | 15.18 |       |       |        | 0.062   |
 
