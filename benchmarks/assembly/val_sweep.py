@@ -86,7 +86,9 @@ ensemble gains 0.5 mm on the chosen single model (seed 0) for 3x the training; e
 with ridge (not a model), the validation score stays above 12 mm.
 ⁶ `--members 3` (members differ in their training seed only, as in the
 `tp_transformer_ensemble` model): 1.3x the single stride-1 model's training for −0.16 mm;
-at stride 1 an ensemble of 3 gains 0.48 mm for 3x.
+at stride 1 an ensemble of 3 gains 0.48 mm for 3x. On the test demos (one-off benchmark run
+with this ensemble added, 5 seeds) it scored 13.85 ± 1.56 mm, NDQ 0.044, against the single
+model's 13.41 ± 1.06, 0.050: the validation gain was noise.
 ⁷ half of the copies are first mixed with another train demo of the same sub-task (positions
 lerped, quaternions slerped, one weight uniform in [0, 1)) and then rotated: worse on both
 seeds, so not merged.
