@@ -10,22 +10,13 @@ import torch
 from schemas.contract import validate_frame
 from schemas.demos import TrajectoryRow
 from tests.conftest import make_tiny_lab, normalised_splits
+from tests.test_transformer import TINY as TINY_NETWORK
 from tptraj.models.protocol import REGISTRY, NotFittedError, TrajectoryModel, get_model_class
 
 get_model_class("mean")  # imports every model module, filling REGISTRY
 
 # small configs so the iterative models fit in a second; every other field keeps its default
-TINY_TRANSFORMER: dict[str, object] = {
-    "d_model": 16,
-    "n_heads": 2,
-    "n_encoder_layers": 1,
-    "n_decoder_layers": 1,
-    "d_ff": 32,
-    "dropout": 0.0,
-    "batch_size": 4,
-    "max_epochs": 3,
-    "checkpoint_every": 1,
-}
+TINY_TRANSFORMER: dict[str, object] = {**TINY_NETWORK, "max_epochs": 3}
 TINY: dict[str, dict[str, object]] = {
     "tp_transformer": TINY_TRANSFORMER,
     "tp_transformer_ensemble": {"members": 2, "model": TINY_TRANSFORMER},

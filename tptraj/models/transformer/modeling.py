@@ -162,9 +162,7 @@ class TPTransformerNet(nn.Module):
             f"expected {self.cfg.token_width}"
         )
         memory, object_allowed = self.encode_scene(objects, object_mask)
-        step_allowed = self.step_attention(self.anchor_mask(step_mask))
-        x = self.decoder_input(self.anchor_queries(queries))
-        x = self.first_decoder_layer.self_block(x, step_allowed)
+        x, step_allowed = self.query_stream(queries, step_mask)
         return self.decode(x, step_allowed, memory, object_allowed, queries.shape[1], prior)
 
     @property
@@ -174,8 +172,17 @@ class TPTransformerNet(nn.Module):
         return layer
 
     # The three parts of forward. Only `encode_scene` and `decode` see the scene: the decoder's
-    # input and its first self-attention block depend on the task and the length alone, so
-    # inference computes them once per (task, length) and broadcasts them over a batch.
+    # input and its first self-attention block (`query_stream`) depend on the task and the
+    # length alone, so inference computes them once per (task, length) and broadcasts them.
+
+    def query_stream(
+        self, queries: torch.Tensor, step_mask: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor | None]:
+        # queries (B, T, F), step_mask (B, T) -> the first decoder block's self-attention output
+        # (B, J, D) and the decoder tokens' allowed attention (see step_attention)
+        step_allowed = self.step_attention(self.anchor_mask(step_mask))
+        x = self.decoder_input(self.anchor_queries(queries))
+        return self.first_decoder_layer.self_block(x, step_allowed), step_allowed
 
     def encode_scene(
         self, objects: torch.Tensor, object_mask: torch.Tensor

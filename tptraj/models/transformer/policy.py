@@ -702,11 +702,9 @@ class TPTransformer(TrajectoryModel):
             queries = query_tokens(self.vocab_, np.array([task_col]), length)
             dtype = next(net.parameters()).dtype
             with torch.inference_mode():
-                real = torch.ones(1, length, dtype=torch.bool)
-                step_allowed = net.step_attention(net.anchor_mask(real))
-                x = net.decoder_input(net.anchor_queries(torch.from_numpy(queries).to(dtype)))
-                stream = net.first_decoder_layer.self_block(x, step_allowed)
-            self._inference_cache[key] = (stream, step_allowed)
+                self._inference_cache[key] = net.query_stream(
+                    torch.from_numpy(queries).to(dtype), torch.ones(1, length, dtype=torch.bool)
+                )
         cached = self._inference_cache[key]
         assert isinstance(cached, tuple)
         return cached
