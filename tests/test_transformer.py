@@ -505,3 +505,44 @@ def test_a_large_batch_accumulated_in_parts_gives_the_same_update(monkeypatch) -
     w1, w2 = weights(whole), weights(parts)
     assert all(torch.allclose(w1[k], w2[k], atol=1e-5) for k in w1)
     assert whole.history_[-1]["train_loss"] == pytest.approx(parts.history_[-1]["train_loss"])
+
+
+def test_rotation_matrix_tokens_do_not_see_the_quaternion_sign(tmp_path) -> None:
+    train, val = normalised_sets(3, 2)
+    model = tiny_model(object_rotation="matrix", max_epochs=2).fit(
+        train, val, np.random.default_rng(0)
+    )
+    vocab = model.vocab_
+    assert vocab.token_width == 7 + len(vocab.object_types) + len(vocab.tasks) + 9
+    flipped = val.scenes.copy()
+    flipped[["qx", "qy", "qz", "qw"]] *= -1.0  # the same rotations
+    a, b = encode(val, vocab), encode(DemoSet(val.index, flipped, None, val.stats), vocab)
+    assert torch.equal(a.objects, b.objects)
+    real = a.object_mask
+    assert torch.all(a.objects[..., 3:7][real] == 0)  # the quaternion slot is unused
+    rot = a.objects[..., vocab.first_rotation_column :][real].reshape(-1, 3, 3).double()
+    assert torch.allclose(rot @ rot.transpose(1, 2), torch.eye(3, dtype=torch.float64), atol=1e-6)
+    # a quaternion token, by contrast, changes with the sign
+    plain = tiny_model(max_epochs=1).fit(train, None, np.random.default_rng(0)).vocab_
+    assert not torch.equal(
+        encode(val, plain).objects,
+        encode(DemoSet(val.index, flipped, None, val.stats), plain).objects,
+    )
+    # unknown orientations enter as a zero matrix
+    hidden = val.scenes.copy()
+    hidden["has_orientation"] = False
+    c = encode(DemoSet(val.index, hidden, None, val.stats), vocab)
+    assert torch.all(c.objects[..., vocab.first_rotation_column :] == 0)
+    model.save(tmp_path / "m")
+    loaded = TPTransformer.load(tmp_path / "m")
+    assert loaded.vocab_ == vocab
+    pd.testing.assert_frame_equal(
+        loaded.predict(val.without_trajectories()), model.predict(val.without_trajectories())
+    )
+
+
+def test_a_vocabulary_saved_before_the_rotation_option_loads_as_quaternions() -> None:
+    vocab = Vocabulary.from_data(["cup"], ["pick"], 10, 12.5)
+    saved = vocab.to_json()
+    del saved["rotation_matrix"]
+    assert Vocabulary.from_json(saved) == vocab and not vocab.rotation_matrix

@@ -5,7 +5,9 @@
 e.g. `... offset 9871,9872,9873 output=offset_from_mean aug.angle_max_deg=360`. Keys are
 fields of the `models.tp_transformer` entry, or of `augment` with an `aug.` prefix, or
 `import.position_only_types=[bolt, nut]` (what `import_poses.assembly.position_only_types`
-does: those types' orientations become unknown); values are YAML. Run from the project
+does: those types' orientations become unknown), or `import.drop_objects=[action_0/bin1]`
+(those `<task>/<individual>` objects leave the scenes, on top of the import's own
+`drop_objects`; the normalisation does not use scenes); values are YAML. Run from the project
 root after `dvc repro benchmarks/assembly/dvc.yaml` (it reads
 each seed's runs/<seed>/data/normalised and re-augments the train split itself). It trains
 on the train split, scores the validation demos only (the test demos are never read), prints
@@ -67,6 +69,13 @@ predictions, except the first session's rows, whose NDQ is the best epoch's):
 | d128: orientation_loss: separate, weight 2      | 15.15 |       |       |        | 0.046   |
 | d128: linear_skip (branch `exp/linear-skip`) ⁸   | 16.16 |       |       |        | 0.059   |
 | d128: orientation = the per-step mean ⁹         | 15.18 |       |       |        | 0.062   |
+| d128: scene noise, 5 mm per axis ¹⁰              | 14.21 |       |       |        | 0.060   |
+| d128: action_0 sees only the nut and the jig ¹¹  | 14.62 | 14.05 |       |        | 0.057   |
+| d128: mean prior in the jig's heading frame ¹²   | 19.37 | 16.34 |       |        | 0.049   |
+| d128: recorded demos weighted 5× their copies ¹³ | 14.95 | 13.40 | 12.71 | 13.69  | 0.057   |
+| d128: object_rotation: matrix                   | 13.89 | 13.90 | 13.82 | 13.87  | 0.042   |
+| d128: matrix and orientation_loss: separate     | 15.16 | 13.37 | 14.54 | 14.36  | 0.041   |
+| d128: 3 + 3 layers (1.2x the training)         | 14.22 | 13.33 | 12.58 | 13.37  | 0.049   |
 
 ¹ branch `exp/offset-from-ridge` (not on main): the transformer learns the residual of a
 per-task ridge prior; with the leave-one-out prior (whose residuals on the training demos are
@@ -100,6 +109,20 @@ and the orientation is the training demos' per-step mean: worse on both counts o
 although the mean's test NDQ (0.032) is better than the network's (0.050): with 3 validation
 demos per sub-task, NDQ differences between seeds are large. Learning the orientation also
 helps the positions.
+¹⁰ branch `exp/frame-prior` (`scene_noise_mm: 5`): fresh Gaussian noise on every object
+position token at each training step, as camera noise would be.
+¹¹ `import.drop_objects=[action_0/bin1, action_0/bolt1]`: action_0 handles only the nut and
+the jig (dataset README), and a ridge on the nut alone beats one on every object there (13.1
+against 17.2 mm on seeds 9871-9873), but the transformer gets worse on action_0 itself
+(13.6 / 15.8 against 12.2 / 15.0 mm).
+¹² branch `exp/frame-prior` (`output: offset_from_frame_mean, prior_frame: jig`): the
+per-step mean taken in the jig's heading frame (the jig is fixed in the recordings, to
+0.3 mm and 0.27° of yaw), so a rotated copy gets a rotated prior and the network only
+the residual. The prior alone is right (it scores the same on copies as on their originals),
+yet the trained network is much worse: the large rigid offsets of the copies seem to be
+what teaches the network where things are.
+¹³ branch `exp/original-weight` (`original_weight: 5`): the recorded train demos weigh 5×
+each copy in the loss (half of the weight with 10 copies).
 
 The noise floor: on seed 9871 the three training seeds of the ±30° variant alone give 15.12,
 16.20 and 14.42 mm, so single-seed differences under ~1 mm mean nothing; ±45° was adopted
@@ -143,6 +166,16 @@ def without_orientation(demos: DemoSet, object_types: list[str]) -> DemoSet:
     return replace(demos, scenes=scenes)
 
 
+def without_objects(demos: DemoSet, drop: list[str]) -> DemoSet:
+    """`demos` without the objects named "<task>/<individual>" in `drop` (what
+    `import_poses.assembly.drop_objects` does before normalisation, which does not use them)."""
+    if not drop:
+        return demos
+    scenes = demos.scenes.merge(demos.index[["demo_id", "task"]], on="demo_id", how="left")
+    names = scenes["task"].astype(str) + "/" + scenes["individual"].astype(str)
+    return replace(demos, scenes=demos.scenes[~names.isin(drop).to_numpy()].reset_index(drop=True))
+
+
 def val_scores(pred: pd.DataFrame, val: DemoSet) -> dict[str, dict[str, float]]:
     """Validation ADE in mm and NDQ per sub-task (mean over its demos), from a normalised
     prediction of the validation demos."""
@@ -175,10 +208,14 @@ def main() -> None:
     params = yaml.safe_load((HERE / "params.yaml").read_text())
     entry, aug_entry = dict(params["models"]["tp_transformer"]), dict(params["augment"])
     position_only: list[str] = []
+    dropped: list[str] = []  # in addition to the import's own drop_objects
     for item in args.overrides:
         key, _, value = item.partition("=")
         if key == "import.position_only_types":
             position_only = list(yaml.safe_load(value))
+            continue
+        if key == "import.drop_objects":
+            dropped = list(yaml.safe_load(value))
             continue
         target = aug_entry if key.startswith("aug.") else entry
         target[key.removeprefix("aug.")] = yaml.safe_load(value)
@@ -189,9 +226,12 @@ def main() -> None:
     rows = []
     for seed in (int(s) for s in args.seeds.split(",")):
         run = HERE / params["benchmark"]["runs"] / str(seed) / "data" / "normalised"
-        normalised = without_orientation(
-            DemoSet.read(run, NormStats.from_json(io.read_json(run / "stats.json"))),
-            position_only,
+        normalised = without_objects(
+            without_orientation(
+                DemoSet.read(run, NormStats.from_json(io.read_json(run / "stats.json"))),
+                position_only,
+            ),
+            dropped,
         )
         train = augment_demos(normalised, aug, up, np.random.default_rng(aug.seed))
         val = normalised.split("val")

@@ -87,6 +87,9 @@ class TransformerParams(ParamsSection):
     # interpolated linearly (1: one token per step, the thesis): ~s times less decoder work
     # for trajectories sampled faster than they change
     decoder_stride: int = Field(default=1, ge=1)
+    # how an object token carries its orientation: "quaternion" (thesis eq. 3.5) or "matrix"
+    # (its 9 rotation-matrix entries: continuous where a quaternion flips sign, e.g. near 180°)
+    object_rotation: Literal["quaternion", "matrix"] = "quaternion"
     # "pose": the head outputs the pose (thesis). "offset_from_mean": the head's output is
     # added to the per-task, per-step mean pose of the training trajectories (quaternion
     # renormalised) and starts at zero, so training starts from the mean baseline and the

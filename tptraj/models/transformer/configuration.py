@@ -5,6 +5,9 @@ Token layout (thesis eq. 3.5), width 7 + n_types + n_tasks:
 
     [x, y, z, qx, qy, qz, qw | one-hot object type (gripper included) | one-hot task]
 
+With `object_rotation: matrix` the quaternion slot stays zero and 9 columns for the object's
+rotation matrix follow the task's (`Vocabulary.rotation_matrix`).
+
 Object tokens carry the object's initial pose (normalised positions). Decoder tokens are
 the same layout with the gripper's type and a zero pose, one per time step. An object whose
 orientation is unknown (`scenes.has_orientation` false) gets a zero quaternion slot: the
@@ -21,6 +24,7 @@ from schemas.params.transformer import TransformerParams
 
 GRIPPER = "<gripper>"
 POSE_WIDTH = 7
+ROTATION_WIDTH = 9
 
 
 @dataclass(frozen=True)
@@ -33,6 +37,10 @@ class Vocabulary:
     rate_hz: float  # the recording rate, for the `t` column of predictions
     # each task's most common training length: what a prediction without `n_steps` gets
     task_steps: tuple[int, ...] = ()
+    # True: object orientations enter as their rotation matrix R (row-major, 9 columns after
+    # the task's), the quaternion slot left zero; q and −q, and rotations near 180°, then
+    # give nearby tokens (a quaternion token jumps there)
+    rotation_matrix: bool = False
 
     @classmethod
     def from_data(
@@ -42,6 +50,7 @@ class Vocabulary:
         max_steps: int,
         rate_hz: float,
         task_steps: dict[str, int] | None = None,
+        rotation_matrix: bool = False,
     ) -> Vocabulary:
         if GRIPPER in object_types:
             raise ValueError(f"scenes.object_type: {GRIPPER!r} is reserved for the gripper token")
@@ -53,10 +62,16 @@ class Vocabulary:
             max_steps=max_steps,
             rate_hz=rate_hz,
             task_steps=steps,
+            rotation_matrix=rotation_matrix,
         )
 
     @property
     def token_width(self) -> int:
+        return self.first_rotation_column + (ROTATION_WIDTH if self.rotation_matrix else 0)
+
+    @property
+    def first_rotation_column(self) -> int:
+        """Token column of R[0, 0] when `rotation_matrix` (= the token width otherwise)."""
         return POSE_WIDTH + len(self.object_types) + len(self.tasks)
 
     def type_column(self, object_type: str, where: str) -> int:
@@ -89,6 +104,7 @@ class Vocabulary:
             "max_steps": self.max_steps,
             "rate_hz": self.rate_hz,
             "task_steps": list(self.task_steps),
+            "rotation_matrix": self.rotation_matrix,
         }
 
     @classmethod
@@ -99,6 +115,7 @@ class Vocabulary:
             max_steps=int(data["max_steps"]),
             rate_hz=float(data["rate_hz"]),
             task_steps=tuple(int(n) for n in data.get("task_steps", ())),
+            rotation_matrix=bool(data.get("rotation_matrix", False)),
         )
 
 

@@ -30,7 +30,7 @@ from tqdm import tqdm
 from schemas.params.transformer import TransformerParams
 from tptraj import io
 from tptraj.data import POSE, DemoSet
-from tptraj.geometry import quat_mean_grouped, quat_normalise
+from tptraj.geometry import quat_mean_grouped, quat_normalise, quat_to_matrix
 from tptraj.models.protocol import TrajectoryModel, register
 from tptraj.models.transformer.configuration import (
     GRIPPER,
@@ -82,7 +82,7 @@ class Batch:
         )
 
 
-def vocabulary_of(train: DemoSet) -> Vocabulary:
+def vocabulary_of(train: DemoSet, rotation_matrix: bool = False) -> Vocabulary:
     assert train.trajectories is not None
     t = train.trajectories.sort_values(["demo_id", "step"])
     dt = np.diff(t["t"].to_numpy(np.float64))
@@ -95,6 +95,7 @@ def vocabulary_of(train: DemoSet) -> Vocabulary:
         int(train.index["n_steps"].max()),
         rate,
         {str(task): int(n) for task, n in steps.items()},
+        rotation_matrix,
     )
 
 
@@ -104,18 +105,26 @@ def object_tokens(
     type_cols: np.ndarray,
     task_cols: np.ndarray,
     mask: np.ndarray,
-    width: int,
+    vocab: Vocabulary,
 ) -> np.ndarray:
-    """(N, O, F) object tokens [p, q | one-hot type | one-hot task]; padded slots stay zero.
+    """(N, O, F) object tokens [p, q | one-hot type | one-hot task (| R)]; padded slots stay
+    zero. With `vocab.rotation_matrix` the q slot stays zero and R(q) fills the last 9.
 
     poses (N, O, 7) normalised [x, y, z, qx, qy, qz, qw]; known (N, O) bool — False zeroes
     the quaternion slot (orientation unknown); type_cols (N, O) and task_cols (N,) int token
     columns; mask (N, O) bool, True = a real object.
     """
-    tokens = np.zeros((*mask.shape, width), np.float32)
+    tokens = np.zeros((*mask.shape, vocab.token_width), np.float32)
     demo, slot = np.nonzero(mask)
     tokens[demo, slot, :3] = poses[demo, slot, :3]
-    tokens[demo, slot, 3:7] = poses[demo, slot, 3:7] * known[demo, slot, None]
+    q = poses[demo, slot, 3:7] * known[demo, slot, None]  # zero: orientation unknown
+    if vocab.rotation_matrix:
+        rot = quat_to_matrix(quat_normalise(np.where(known[demo, slot, None], q, (0, 0, 0, 1))))
+        tokens[demo, slot, vocab.first_rotation_column :] = (
+            rot.reshape(-1, 9) * known[demo, slot, None]
+        )
+    else:
+        tokens[demo, slot, 3:7] = q
     tokens[demo, slot, type_cols[demo, slot]] = 1.0
     tokens[demo, slot, task_cols[demo]] = 1.0
     return tokens
@@ -163,7 +172,7 @@ def encode(demos: DemoSet, vocab: Vocabulary) -> Batch:
     empty = np.flatnonzero(~mask.any(axis=1))
     if len(empty):
         raise ValueError(f"scenes: demo {index['demo_id'][empty[0]]!r} has no objects")
-    objects = object_tokens(poses, known, type_cols, task_col, mask, vocab.token_width)
+    objects = object_tokens(poses, known, type_cols, task_col, mask, vocab)
 
     steps = index["n_steps"].to_numpy(np.int64)
     t_max = int(steps.max())
@@ -401,7 +410,7 @@ class TPTransformer(TrajectoryModel):
 
     def _fit(self, train: DemoSet, val: DemoSet | None, rng: np.random.Generator) -> None:
         p, ctx = self.config, self.fit_context
-        vocab = vocabulary_of(train)
+        vocab = vocabulary_of(train, p.object_rotation == "matrix")
         cfg = NetworkConfig.from_params(p, vocab)
         data = encode(train, vocab)
         val_data = encode(val, vocab) if val is not None and len(val) else None
@@ -636,7 +645,7 @@ class TPTransformer(TrajectoryModel):
             np.broadcast_to(np.asarray(cols, np.int64), (n, n_obj)),
             task_cols,
             mask,
-            self.vocab_.token_width,
+            self.vocab_,
         )
         pred = self._infer(
             torch.from_numpy(tokens),
