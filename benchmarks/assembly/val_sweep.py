@@ -76,6 +76,10 @@ predictions, except the first session's rows, whose NDQ is the best epoch's):
 | d128: object_rotation: matrix                   | 13.89 | 13.90 | 13.82 | 13.87  | 0.042   |
 | d128: matrix and orientation_loss: separate     | 15.16 | 13.37 | 14.54 | 14.36  | 0.041   |
 | d128: 3 + 3 layers (1.2x the training)         | 14.22 | 13.33 | 12.58 | 13.37  | 0.049   |
+| *from here on: an AMD EPYC without AVX-512* ¹⁴  |       |       |       |        |         |
+| d128 (chosen), rerun on that machine            | 14.21 | 13.59 | 12.49 | 13.43  | 0.057   |
+| d128: batch_size 16 (2x the optimizer steps)    | 14.67 | 13.05 | 13.36 | 13.69  | 0.049   |
+| d128: 8 heads (1.45x the training)              | 13.73 | 13.85 | 12.58 | 13.38  | 0.049   |
 
 ¹ branch `exp/offset-from-ridge` (not on main): the transformer learns the residual of a
 per-task ridge prior; with the leave-one-out prior (whose residuals on the training demos are
@@ -123,6 +127,10 @@ yet the trained network is much worse: the large rigid offsets of the copies see
 what teaches the network where things are.
 ¹³ branch `exp/original-weight` (`original_weight: 5`): the recorded train demos weigh 5×
 each copy in the loss (half of the weight with 10 copies).
+¹⁴ torch picks its CPU kernels at run time, and the training turns their rounding
+differences into a few tenths of a mm (the chosen configuration: 13.43 against 13.39 on the
+earlier machine, from byte-identical data; on the test demos 13.64 against 13.41 mm). Compare
+rows measured on the same machine only. ~300 s of training per seed there (~220 s before).
 
 The noise floor: on seed 9871 the three training seeds of the ±30° variant alone give 15.12,
 16.20 and 14.42 mm, so single-seed differences under ~1 mm mean nothing; ±45° was adopted
