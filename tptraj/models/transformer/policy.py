@@ -117,14 +117,13 @@ def object_tokens(
     tokens = np.zeros((*mask.shape, vocab.token_width), np.float32)
     demo, slot = np.nonzero(mask)
     tokens[demo, slot, :3] = poses[demo, slot, :3]
-    q = poses[demo, slot, 3:7] * known[demo, slot, None]  # zero: orientation unknown
+    oriented = known[demo, slot]  # the others keep a zero orientation: unknown
+    demo_o, slot_o = demo[oriented], slot[oriented]
     if vocab.rotation_matrix:
-        rot = quat_to_matrix(quat_normalise(np.where(known[demo, slot, None], q, (0, 0, 0, 1))))
-        tokens[demo, slot, vocab.first_rotation_column :] = (
-            rot.reshape(-1, 9) * known[demo, slot, None]
-        )
+        rot = quat_to_matrix(quat_normalise(poses[demo_o, slot_o, 3:7]))  # (n, 3, 3)
+        tokens[demo_o, slot_o, vocab.first_rotation_column :] = rot.reshape(-1, 9)
     else:
-        tokens[demo, slot, 3:7] = q
+        tokens[demo_o, slot_o, 3:7] = poses[demo_o, slot_o, 3:7]
     tokens[demo, slot, type_cols[demo, slot]] = 1.0
     tokens[demo, slot, task_cols[demo]] = 1.0
     return tokens
