@@ -14,7 +14,13 @@ from schemas.params.transformer import TransformerParams
 from tptraj.data import POSE, DemoSet, trajectories_frame
 from tptraj.geometry import quat_about_axis, quat_rotate, quat_slerp
 from tptraj.models.protocol import REGISTRY, FitContext
-from tptraj.models.transformer import TPTransformer, TPTransformerNet, count_parameters, policy
+from tptraj.models.transformer import (
+    TPTransformer,
+    TPTransformerNet,
+    count_parameters,
+    modeling,
+    policy,
+)
 from tptraj.models.transformer.configuration import NetworkConfig, Vocabulary
 from tptraj.models.transformer.modeling import DecoderLayer, EncoderLayer, sinusoidal_encoding
 from tptraj.models.transformer.policy import ade_per_demo, encode, vocabulary_of
@@ -163,6 +169,58 @@ def test_sinusoidal_encoding_is_eq_3_6() -> None:
     pos, i = 3, 1
     assert pe[pos, 2 * i] == pytest.approx(np.sin(pos / 10000 ** (2 * i / 8)), abs=1e-6)
     assert pe[pos, 2 * i + 1] == pytest.approx(np.cos(pos / 10000 ** (2 * i / 8)), abs=1e-6)
+
+
+@pytest.mark.parametrize("p", [0.1, 0.2, 0.5])
+def test_dropout_zeroes_a_fraction_p_of_the_entries_independently_and_keeps_the_mean(
+    p: float,
+) -> None:
+    torch.manual_seed(0)
+    n = 400_000
+    y = modeling.dropout(torch.ones(n), p, training=True)
+    dropped = y == 0
+    kept = 1 / (1 - round(p * 32768) / 32768)  # p on a 2^-15 grid
+    assert torch.equal(y[~dropped], torch.full_like(y[~dropped], kept))
+    sigma = (p * (1 - p) / n) ** 0.5
+    assert abs(float(dropped.float().mean()) - p) < 5 * sigma
+    assert abs(float(y.mean()) - 1) < 5 * sigma * kept
+    # one 64-bit draw serves 4 consecutive entries: each lane must be fair, and lanes
+    # (and neighbouring words) independent
+    lanes = dropped.view(-1, 4).float()
+    lane_sigma = 5 * (p * (1 - p) / (n / 4)) ** 0.5
+    assert (lanes.mean(dim=0) - p).abs().max() < lane_sigma
+    for a, b in [(0, 1), (2, 3), (3, 4)]:
+        both = float((dropped[a::4][: n // 4 - 1] & dropped[b::4][: n // 4 - 1]).float().mean())
+        assert abs(both - p * p) < 5 * (p * p * (1 - p * p) / (n / 4)) ** 0.5
+
+
+def test_dropout_is_seeded_by_torch_and_off_outside_training() -> None:
+    x = torch.randn(3, 50, 16)
+    torch.manual_seed(5)
+    a = modeling.dropout(x, 0.3, training=True)
+    torch.manual_seed(5)
+    assert torch.equal(a, modeling.dropout(x, 0.3, training=True))
+    assert not torch.equal(a, modeling.dropout(x, 0.3, training=True))
+    assert modeling.dropout(x, 0.3, training=False) is x
+    assert modeling.dropout(x, 0.0, training=True) is x
+    layer = modeling.Dropout(0.3).eval()
+    assert layer(x) is x and "p=0.3" in repr(layer)
+
+
+def test_training_attention_without_its_dropout_equals_the_fused_kernel(monkeypatch) -> None:
+    # the explicit softmax path that training with dropout > 0 takes (masks included)
+    torch.manual_seed(0)
+    attn = modeling.Attention(16, 4, dropout=0.1)
+    x, ctx = torch.randn(3, 7, 16), torch.randn(3, 5, 16)
+    allowed = torch.rand(3, 1, 5) > 0.4
+    allowed[:, :, 0] = True  # every query keeps a key
+    causal = torch.ones(7, 7, dtype=torch.bool).tril()[None].expand(3, -1, -1)
+    fused = [attn.eval()(x, ctx, allowed), attn(x, x, causal), attn(x, ctx, None)]
+    monkeypatch.setattr(modeling, "dropout", lambda t, p, training: t)
+    attn.train()
+    explicit = [attn(x, ctx, allowed), attn(x, x, causal), attn(x, ctx, None)]
+    for a, b in zip(fused, explicit, strict=True):
+        torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6)
 
 
 def test_registered_and_presets_override() -> None:

@@ -16,6 +16,10 @@ up to the first multiple of s at or past a demo's last step: its "anchors", J of
 the steps between two anchors are interpolated linearly; the decoder's cost falls ~s-fold
 (its self-attention ~s²-fold). A demo's anchors depend on its own length only, so its
 prediction does not depend on what it is batched with.
+
+Dropout (on the residual branches, the feed-forward hidden layer, the decoder input and the
+attention weights, as in torch.nn.Transformer) is `dropout` below, not torch's: the same
+distribution, drawn ~4x faster on CPU.
 """
 
 from __future__ import annotations
@@ -44,6 +48,41 @@ def sinusoidal_encoding(n_steps: int, d_model: int) -> torch.Tensor:
     return pe
 
 
+def dropout(x: torch.Tensor, p: float, training: bool) -> torch.Tensor:
+    """Inverted dropout: each entry of x is zeroed with probability p (rounded to a multiple
+    of 2^-15) and the rest are scaled by 1 / (1 - p), as F.dropout does, from torch's default
+    generator (torch.manual_seed fixes the masks; checkpoints save its state).
+
+    Why not F.dropout: torch's CPU bernoulli_ draws one random number per entry (~9 ns each)
+    and took ~40 % of a training step of the benchmark's transformer on 2 cores (0.48 s per
+    batch of 32; 0.34 s with this). Here one 64-bit draw gives the 15-bit uniforms of 4 entries.
+    """
+    if not training or p == 0.0:
+        return x
+    n = x.numel()
+    words = torch.empty(-(-n // 4), dtype=torch.int64, device=x.device).random_()  # [0, 2^63)
+    # four 16-bit lanes per word; the top lane's sign bit is always 0, so use 15 bits of each
+    lanes = words.view(torch.int16)[:n].view(x.shape)
+    cut = round(p * 32768)
+    keep = torch.bitwise_and(lanes, 0x7FFF) >= cut  # P(keep) = 1 - cut / 2^15
+    return x * keep.to(x.dtype).mul_(32768 / (32768 - cut))
+
+
+class Dropout(nn.Module):
+    """nn.Dropout's interface over `dropout`."""
+
+    def __init__(self, p: float) -> None:
+        super().__init__()
+        assert 0.0 <= p < 1.0, f"dropout p must be in [0, 1), got {p}"
+        self.p = p
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return dropout(x, self.p, self.training)
+
+    def extra_repr(self) -> str:
+        return f"p={self.p}"
+
+
 class Attention(nn.Module):
     """Multi-head attention of queries x over keys/values `context` (x again for self-attention)."""
 
@@ -69,9 +108,15 @@ class Attention(nn.Module):
         k = k.view(b, tk, h, d // h).transpose(1, 2)  # (B, H, Tk, Dh)
         v = v.view(b, tk, h, d // h).transpose(1, 2)  # (B, H, Tk, Dh)
         mask = None if allowed is None else allowed[:, None]  # (B, 1, 1 | Tq, Tk)
-        y = F.scaled_dot_product_attention(
-            q, k, v, attn_mask=mask, dropout_p=self.dropout if self.training else 0.0
-        )
+        if self.training and self.dropout > 0.0:
+            # what scaled_dot_product_attention computes on CPU with dropout_p > 0 (its math
+            # path), with our faster dropout on the weights; every query has an allowed key
+            scores = (q @ k.transpose(-2, -1)) * (1.0 / math.sqrt(d // h))  # (B, H, Tq, Tk)
+            if mask is not None:
+                scores = scores.masked_fill(~mask, float("-inf"))
+            y = dropout(scores.softmax(dim=-1), self.dropout, True) @ v  # (B, H, Tq, Dh)
+        else:
+            y = F.scaled_dot_product_attention(q, k, v, attn_mask=mask)
         return self.proj(y.transpose(1, 2).reshape(b, tq, d))  # (B, Tq, D)
 
 
@@ -80,7 +125,7 @@ class FeedForward(nn.Module):
         super().__init__()
         self.up = nn.Linear(d_model, d_ff)
         self.down = nn.Linear(d_ff, d_model)
-        self.drop = nn.Dropout(dropout)
+        self.drop = Dropout(dropout)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.down(self.drop(F.relu(self.up(x))))  # (B, T, D)
@@ -93,7 +138,7 @@ class EncoderLayer(nn.Module):
         self.ff = FeedForward(cfg.d_model, cfg.d_ff, cfg.dropout)
         self.norm1 = nn.LayerNorm(cfg.d_model)
         self.norm2 = nn.LayerNorm(cfg.d_model)
-        self.drop = nn.Dropout(cfg.dropout)
+        self.drop = Dropout(cfg.dropout)
 
     def forward(self, x: torch.Tensor, allowed: torch.Tensor) -> torch.Tensor:
         # x (B, O, D), allowed (B, 1, O)
@@ -110,7 +155,7 @@ class DecoderLayer(nn.Module):
         self.norm1 = nn.LayerNorm(cfg.d_model)
         self.norm2 = nn.LayerNorm(cfg.d_model)
         self.norm3 = nn.LayerNorm(cfg.d_model)
-        self.drop = nn.Dropout(cfg.dropout)
+        self.drop = Dropout(cfg.dropout)
 
     def forward(
         self,
@@ -144,7 +189,7 @@ class TPTransformerNet(nn.Module):
         self.encoder_norm = nn.LayerNorm(cfg.d_model)
         self.decoder = nn.ModuleList(DecoderLayer(cfg) for _ in range(cfg.n_decoder_layers))
         self.decoder_norm = nn.LayerNorm(cfg.d_model)
-        self.drop = nn.Dropout(cfg.dropout)
+        self.drop = Dropout(cfg.dropout)
         self.head = nn.Linear(cfg.d_model, 7)
 
     def forward(
