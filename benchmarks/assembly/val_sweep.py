@@ -80,6 +80,7 @@ predictions, except the first session's rows, whose NDQ is the best epoch's):
 | d128 (chosen), rerun on that machine            | 14.21 | 13.59 | 12.49 | 13.43  | 0.057   |
 | d128: batch_size 16 (2x the optimizer steps)    | 14.67 | 13.05 | 13.36 | 13.69  | 0.049   |
 | d128: 8 heads (1.45x the training)              | 13.73 | 13.85 | 12.58 | 13.38  | 0.049   |
+| d128 (chosen), dropout masks 15 bits a draw ¹⁵   | 14.03 | 13.82 | 13.16 | 13.67  | 0.052   |
 
 ¹ branch `exp/offset-from-ridge` (not on main): the transformer learns the residual of a
 per-task ridge prior; with the leave-one-out prior (whose residuals on the training demos are
@@ -131,6 +132,11 @@ each copy in the loss (half of the weight with 10 copies).
 differences into a few tenths of a mm (the chosen configuration: 13.43 against 13.39 on the
 earlier machine, from byte-identical data; on the test demos 13.64 against 13.41 mm). Compare
 rows measured on the same machine only. ~300 s of training per seed there (~220 s before).
+¹⁵ `modeling.dropout` (commit 0cf0160, on main): the same dropout distribution with masks cut
+from one 64-bit draw per 4 entries instead of torch's per-entry `bernoulli_`, so the random
+stream, and with it every trained network, differs. Training takes ~210 s per seed instead of
+~300 s on that machine; the +0.24 mm is within what training seeds do (13.39 / 13.73 / 13.61).
+Rows above were measured with torch's dropout.
 
 The noise floor: on seed 9871 the three training seeds of the ±30° variant alone give 15.12,
 16.20 and 14.42 mm, so single-seed differences under ~1 mm mean nothing; ±45° was adopted
