@@ -10,11 +10,12 @@ left when timing is forgiven); and, while the gripper moves, the error's compone
 across the direction of motion. Means over the 3 sub-tasks of the per-task means over test
 demos, then over seeds (the protocol's order). Reporting only: nothing here is tuned on it.
 
-Measured 2026-12-14 on the committed K = 15 run (5 seeds, d_model 128), in mm:
+Measured 2026-12-14 on the committed K = 15 run (5 seeds, d_model 128, `modeling.dropout`), in
+mm (the run before it, with torch's dropout, gave the transformer 13.4 / 7.1 / 14.1 / 7.4):
 
 | model          | ADE  | path | along-track | cross-track |
 |----------------|------|------|-------------|-------------|
-| tp_transformer | 13.4 | 7.1  | 14.1        | 7.4         |
+| tp_transformer | 14.0 | 7.5  | 14.6        | 7.6         |
 | ridge          | 13.8 | 6.3  | 15.6        | 6.5         |
 | tpgmm          | 28.2 | 14.4 | 28.4        | 20.9        |
 | tppromp        | 30.8 | 16.8 | 27.9        | 21.3        |
