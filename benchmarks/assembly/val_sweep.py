@@ -7,8 +7,9 @@ fields of the `models.tp_transformer` entry, or of `augment` with an `aug.` pref
 `import.position_only_types=[bolt, nut]` (what `import_poses.assembly.position_only_types`
 does: those types' orientations become unknown), or `import.drop_objects=[action_0/bin1]`
 (those `<task>/<individual>` objects leave the scenes, on top of the import's own
-`drop_objects`; the normalisation does not use scenes); values are YAML. Run from the project
-root after `dvc repro benchmarks/assembly/dvc.yaml` (it reads
+`drop_objects`; the normalisation does not use scenes), or `import.start_token=true` (the
+gripper's step-0 pose, known before the robot moves, as one more scene object); values are
+YAML. Run from the project root after `dvc repro benchmarks/assembly/dvc.yaml` (it reads
 each seed's runs/<seed>/data/normalised and re-augments the train split itself). It trains
 on the train split, scores the validation demos only (the test demos are never read), prints
 one JSON line per seed and appends a summary line to --log.
@@ -81,6 +82,7 @@ predictions, except the first session's rows, whose NDQ is the best epoch's):
 | d128: batch_size 16 (2x the optimizer steps)    | 14.67 | 13.05 | 13.36 | 13.69  | 0.049   |
 | d128: 8 heads (1.45x the training)              | 13.73 | 13.85 | 12.58 | 13.38  | 0.049   |
 | d128 (chosen), dropout masks 15 bits a draw ¹⁵   | 14.03 | 13.82 | 13.16 | 13.67  | 0.052   |
+| d128: gripper start pose as a scene token ¹⁶    | 14.84 | 13.68 | 12.85 | 13.79  | 0.051   |
 
 ¹ branch `exp/offset-from-ridge` (not on main): the transformer learns the residual of a
 per-task ridge prior; with the leave-one-out prior (whose residuals on the training demos are
@@ -137,6 +139,9 @@ from one 64-bit draw per 4 entries instead of torch's per-entry `bernoulli_`, so
 stream, and with it every trained network, differs. Training takes ~210 s per seed instead of
 ~300 s on that machine; the +0.24 mm is within what training seeds do (13.39 / 13.73 / 13.61).
 Rows above were measured with torch's dropout.
+¹⁶ `import.start_token=true`: the gripper's step-0 pose (which the robot knows before it moves;
+constant in the recordings, turned with each rotated copy) as one more scene object, of type
+"gripper_start", so the network sees where a copy's trajectory starts: equal within noise.
 
 The noise floor: on seed 9871 the three training seeds of the ±30° variant alone give 15.12,
 16.20 and 14.42 mm, so single-seed differences under ~1 mm mean nothing; ±45° was adopted
@@ -190,6 +195,25 @@ def without_objects(demos: DemoSet, drop: list[str]) -> DemoSet:
     return replace(demos, scenes=demos.scenes[~names.isin(drop).to_numpy()].reset_index(drop=True))
 
 
+def with_start_token(demos: DemoSet) -> DemoSet:
+    """`demos` with the gripper's initial pose (its trajectory's step 0, which a robot knows
+    before it moves) as one more scene object of type "gripper_start"; added before the
+    augmentation, so a rotated copy's token turns with its trajectory."""
+    assert demos.trajectories is not None
+    start = demos.trajectories[demos.trajectories["step"] == 0][["demo_id", *XYZ, *QUAT]]
+    rows = start.assign(
+        individual="gripper_start",
+        object_type="gripper_start",
+        has_orientation=True,
+        fit_rms_mm=0.0,
+        n_markers=0,
+        n_frames=0,
+    )[list(demos.scenes.columns)]
+    scenes = pd.concat([demos.scenes, rows.astype(demos.scenes.dtypes.to_dict())])
+    scenes = scenes.sort_values("demo_id", kind="stable").reset_index(drop=True)
+    return replace(demos, scenes=scenes)
+
+
 def val_scores(pred: pd.DataFrame, val: DemoSet) -> dict[str, dict[str, float]]:
     """Validation ADE in mm and NDQ per sub-task (mean over its demos), from a normalised
     prediction of the validation demos."""
@@ -223,6 +247,7 @@ def main() -> None:
     entry, aug_entry = dict(params["models"]["tp_transformer"]), dict(params["augment"])
     position_only: list[str] = []
     dropped: list[str] = []  # in addition to the import's own drop_objects
+    start_token = False
     for item in args.overrides:
         key, _, value = item.partition("=")
         if key == "import.position_only_types":
@@ -230,6 +255,9 @@ def main() -> None:
             continue
         if key == "import.drop_objects":
             dropped = list(yaml.safe_load(value))
+            continue
+        if key == "import.start_token":
+            start_token = bool(yaml.safe_load(value))
             continue
         target = aug_entry if key.startswith("aug.") else entry
         target[key.removeprefix("aug.")] = yaml.safe_load(value)
@@ -247,6 +275,8 @@ def main() -> None:
             ),
             dropped,
         )
+        if start_token:
+            normalised = with_start_token(normalised)
         train = augment_demos(normalised, aug, up, np.random.default_rng(aug.seed))
         val = normalised.split("val")
         started = time.perf_counter()
