@@ -83,6 +83,7 @@ predictions, except the first session's rows, whose NDQ is the best epoch's):
 | d128: 8 heads (1.45x the training)              | 13.73 | 13.85 | 12.58 | 13.38  | 0.049   |
 | d128 (chosen), dropout masks 15 bits a draw ¹⁵   | 14.03 | 13.82 | 13.16 | 13.67  | 0.052   |
 | d128: gripper start pose as a scene token ¹⁶    | 14.84 | 13.68 | 12.85 | 13.79  | 0.051   |
+| d128: 14 copies (1.4x the training) ¹⁷          | 15.46 | 14.22 | 12.97 | 14.22  | 0.049   |
 
 ¹ branch `exp/offset-from-ridge` (not on main): the transformer learns the residual of a
 per-task ridge prior; with the leave-one-out prior (whose residuals on the training demos are
@@ -142,6 +143,9 @@ Rows above were measured with torch's dropout.
 ¹⁶ `import.start_token=true`: the gripper's step-0 pose (which the robot knows before it moves;
 constant in the recordings, turned with each rotated copy) as one more scene object, of type
 "gripper_start", so the network sees where a copy's trajectory starts: equal within noise.
+¹⁷ `aug.copies=14` at 40 epochs: what the faster dropout's saving would buy in more distinct
+rotated copies. Worse on two seeds, whose best epochs come earlier (32 and 28 of 40): more
+optimizer steps overfit here, as 80 epochs did.
 
 The noise floor: on seed 9871 the three training seeds of the ±30° variant alone give 15.12,
 16.20 and 14.42 mm, so single-seed differences under ~1 mm mean nothing; ±45° was adopted
