@@ -165,7 +165,7 @@ def _index_frame(
     )
 
 
-def _scenes_frame(
+def scenes_frame(
     demo: np.ndarray,
     individual: np.ndarray,
     object_type: np.ndarray,
@@ -173,6 +173,7 @@ def _scenes_frame(
     q: np.ndarray,
     has_orientation: np.ndarray,
 ) -> pd.DataFrame:
+    """A scenes table of given (not fitted) object poses: xyz (n, 3), q (n, 4) scalar-last."""
     n = len(demo)
     df = pd.DataFrame(
         {
@@ -368,7 +369,7 @@ def import_pose_level(
         params.gripper_orientation,
     )
     s_order = np.lexsort((s_ind, np.asarray([rank[d] for d in s_demo])))
-    scenes_out = _scenes_frame(
+    scenes_out = scenes_frame(
         s_demo[s_order],
         s_ind[s_order],
         s_type[s_order],
@@ -507,7 +508,7 @@ def import_assembly(
     rank = {d: i for i, d in enumerate(kept)}
     ind = obj["individual"].to_numpy(dtype=object)
     order = np.lexsort((ind, np.asarray([rank[d] for d in obj["demo_id"]])))
-    scenes = _scenes_frame(
+    scenes = scenes_frame(
         obj["demo_id"].to_numpy(dtype=object)[order],
         ind[order],
         obj["object"].to_numpy(dtype=object)[order],

@@ -171,6 +171,7 @@ from schemas.params.transformer import TransformerParams
 from tptraj import io
 from tptraj.data import DemoSet
 from tptraj.geometry import ndq
+from tptraj.importers import scenes_frame
 from tptraj.models.ensemble import ensemble_mean
 from tptraj.models.transformer import TPTransformer
 from tptraj.prep.augment import augment_demos
@@ -204,15 +205,16 @@ def with_start_token(demos: DemoSet) -> DemoSet:
     before it moves) as one more scene object of type "gripper_start"; added before the
     augmentation, so a rotated copy's token turns with its trajectory."""
     assert demos.trajectories is not None
-    start = demos.trajectories[demos.trajectories["step"] == 0][["demo_id", *XYZ, *QUAT]]
-    rows = start.assign(
-        individual="gripper_start",
-        object_type="gripper_start",
-        has_orientation=True,
-        fit_rms_mm=0.0,
-        n_markers=0,
-        n_frames=0,
-    )[list(demos.scenes.columns)]
+    start = demos.trajectories[demos.trajectories["step"] == 0]
+    n = len(start)
+    rows = scenes_frame(
+        start["demo_id"].to_numpy(),
+        np.full(n, "gripper_start", dtype=object),
+        np.full(n, "gripper_start", dtype=object),
+        start[XYZ].to_numpy(),
+        start[QUAT].to_numpy(),
+        np.ones(n, dtype=bool),
+    )
     scenes = pd.concat([demos.scenes, rows.astype(demos.scenes.dtypes.to_dict())])
     scenes = scenes.sort_values("demo_id", kind="stable").reset_index(drop=True)
     return replace(demos, scenes=scenes)
