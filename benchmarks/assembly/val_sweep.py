@@ -8,9 +8,11 @@ fields of the `models.tp_transformer` entry, or of `augment` with an `aug.` pref
 does: those types' orientations become unknown), or `import.drop_objects=[action_0/bin1]`
 (those `<task>/<individual>` objects leave the scenes, on top of the import's own
 `drop_objects`; the normalisation does not use scenes), or `import.start_token=true` (the
-gripper's step-0 pose, known before the robot moves, as one more scene object); values are
-YAML. Run from the project root after `dvc repro benchmarks/assembly/dvc.yaml` (it reads
-each seed's runs/<seed>/data/normalised and re-augments the train split itself). It trains
+gripper's step-0 pose, known before the robot moves, as one more scene object), or
+`jitter.scale=0.5` (`ridge_jittered`: each copy's scene is first jittered as the data's scenes
+vary and its path moved by the ridge's answer, then rotated); values are YAML. Run from the
+project root after `dvc repro benchmarks/assembly/dvc.yaml` (it reads each seed's
+runs/<seed>/data/normalised and re-augments the train split itself). It trains
 on the train split, scores the validation demos only (the test demos are never read), prints
 one JSON line per seed and appends a summary line to --log.
 
@@ -84,6 +86,9 @@ predictions, except the first session's rows, whose NDQ is the best epoch's):
 | d128 (chosen), dropout masks 15 bits a draw ¹⁵   | 14.03 | 13.82 | 13.16 | 13.67  | 0.052   |
 | d128: gripper start pose as a scene token ¹⁶    | 14.84 | 13.68 | 12.85 | 13.79  | 0.051   |
 | d128: 14 copies (1.4x the training) ¹⁷          | 15.46 | 14.22 | 12.97 | 14.22  | 0.049   |
+| d128: ridge-consistent scene jitter, scale 0.25 ¹⁸ | 13.99 | 13.85 | 12.28 | 13.37 | 0.054 |
+| d128: ridge-consistent scene jitter, scale 0.5 ¹⁸ | 13.85 | 13.38 | 13.12 | 13.45  | 0.055   |
+| d128: ridge-consistent scene jitter, scale 1 ¹⁸  | 14.50 | 13.42 | 13.54 | 13.82  | 0.059   |
 
 ¹ branch `exp/offset-from-ridge` (not on main): the transformer learns the residual of a
 per-task ridge prior; with the leave-one-out prior (whose residuals on the training demos are
@@ -146,6 +151,14 @@ constant in the recordings, turned with each rotated copy) as one more scene obj
 ¹⁷ `aug.copies=14` at 40 epochs: what the faster dropout's saving would buy in more distinct
 rotated copies. Worse on two seeds, whose best epochs come earlier (32 and 28 of 40): more
 optimizer steps overfit here, as 80 epochs did.
+¹⁸ `jitter.scale=C` (`ridge_jittered`, 2026-12-14): before its rotation, each copy's objects
+move by δ ~ N(0, C² Σ) (Σ: the covariance of the sub-task's train scenes, so the fixed jig
+stays put) and its path by δ·W, the sub-task's per-step ridge (λ chosen on validation): new
+scenes beyond rigid turns, with the linear model's answer as their paths, since averaging
+the network with ridge had helped. Scale 0.5 and 1 ran in a prototype script that builds
+frame-equal training sets (checked on seed 9871). On seeds 9874 / 9875 the chosen
+configuration scores 12.72 / 13.68 and scale 0.5 12.68 / 14.19, so over all five seeds
+13.48 against 13.44: a tie, not adopted.
 
 The noise floor: on seed 9871 the three training seeds of the ±30° variant alone give 15.12,
 16.20 and 14.42 mm, so single-seed differences under ~1 mm mean nothing; ±45° was adopted
@@ -173,6 +186,7 @@ from tptraj.data import DemoSet
 from tptraj.geometry import ndq
 from tptraj.importers import scenes_frame
 from tptraj.models.ensemble import ensemble_mean
+from tptraj.models.reference import RidgeBaseline, object_features
 from tptraj.models.transformer import TPTransformer
 from tptraj.prep.augment import augment_demos
 from tptraj.prep.normalise import NormStats
@@ -220,6 +234,65 @@ def with_start_token(demos: DemoSet) -> DemoSet:
     return replace(demos, scenes=scenes)
 
 
+def _concat(parts: list[DemoSet]) -> DemoSet:
+    """One DemoSet of `parts` (same stats), their rows in order."""
+    return replace(
+        parts[0],
+        index=pd.concat([d.index for d in parts], ignore_index=True),
+        scenes=pd.concat([d.scenes for d in parts], ignore_index=True),
+        trajectories=pd.concat([d.trajectories for d in parts], ignore_index=True),
+    )
+
+
+def ridge_jittered(
+    demos: DemoSet, aug: AugmentParams, up_axis: str, rng: np.random.Generator, scale: float
+) -> DemoSet:
+    """The train split plus `aug.copies` copies per train demo, each first jittered and then
+    rotated as `augment_demos` rotates: the objects of its sub-task move by
+    δ ~ N(0, scale² Σ) (Σ: the covariance of the train demos' object positions, drawn as a
+    random combination of their deviations, so objects that never move stay put) and the
+    trajectory by δ·W, the position part of the sub-task's per-step ridge (the `ridge`
+    baseline, λ chosen on the validation demos): copies whose scene changes as the data's
+    scenes do, and whose path follows the linear model's answer to that change."""
+    train, val = demos.split("train"), demos.split("val")
+    assert train.trajectories is not None
+    ridge = RidgeBaseline().fit(train, val, np.random.default_rng(0))
+    trajs = {str(k): v.sort_values("step") for k, v in train.trajectories.groupby("demo_id")}
+    scenes = {str(k): v for k, v in train.scenes.groupby("demo_id")}
+    jittered: list[DemoSet] = []
+    dtypes = train.index.dtypes.to_dict()
+    for task in train.tasks:
+        sub, state = train.task(task), ridge.tasks_[task]
+        features = object_features(sub, state.objects)  # (N, 3·objects)
+        deviations = features - features.mean(axis=0)
+        dim = 7 if state.has_orientation else 3
+        w = state.weights.reshape(features.shape[1], state.n_steps, dim)[..., :3]  # (P, T, 3)
+        for row in sub.index.to_dict("records"):
+            demo_id = str(row["demo_id"])
+            for k in range(aug.copies):
+                weights = rng.standard_normal(len(sub)) * scale / np.sqrt(len(sub) - 1)
+                delta = weights @ deviations  # (P,)
+                name = f"{demo_id}~j{k}"
+                scene = scenes[demo_id].assign(demo_id=name)
+                for o, individual in enumerate(state.objects):
+                    at_object = (scene["individual"] == individual).to_numpy()
+                    scene.loc[at_object, XYZ] = (
+                        scene.loc[at_object, XYZ].to_numpy() + delta[3 * o : 3 * o + 3]
+                    )
+                traj = trajs[demo_id].assign(demo_id=name)
+                shift = np.einsum("p,ptc->tc", delta, w)[: len(traj)]  # (T, 3)
+                traj[XYZ] = traj[XYZ].to_numpy() + shift
+                index = pd.DataFrame([{**row, "demo_id": name}]).astype(dtypes)
+                jittered.append(replace(train, index=index, scenes=scene, trajectories=traj))
+    moved = _concat(jittered)
+    rotated = augment_demos(moved, aug.model_copy(update={"copies": 1}), up_axis, rng)
+    copies = rotated.select(list(rotated.index["demo_id"][rotated.index["source"] == "augment"]))
+    # augment names the jittered demo as the source: point back to the recorded one
+    recorded = dict(zip(moved.index["demo_id"], moved.index["source_demo"], strict=True))
+    index = copies.index.assign(source_demo=copies.index["source_demo"].map(recorded))
+    return _concat([train, replace(copies, index=index)])
+
+
 def val_scores(pred: pd.DataFrame, val: DemoSet) -> dict[str, dict[str, float]]:
     """Validation ADE in mm and NDQ per sub-task (mean over its demos), from a normalised
     prediction of the validation demos."""
@@ -254,6 +327,7 @@ def main() -> None:
     position_only: list[str] = []
     dropped: list[str] = []  # in addition to the import's own drop_objects
     start_token = False
+    jitter = 0.0  # ridge_jittered's scale; 0: augment_demos alone
     for item in args.overrides:
         key, _, value = item.partition("=")
         if key == "import.position_only_types":
@@ -264,6 +338,9 @@ def main() -> None:
             continue
         if key == "import.start_token":
             start_token = bool(yaml.safe_load(value))
+            continue
+        if key == "jitter.scale":
+            jitter = float(yaml.safe_load(value))
             continue
         target = aug_entry if key.startswith("aug.") else entry
         target[key.removeprefix("aug.")] = yaml.safe_load(value)
@@ -283,7 +360,10 @@ def main() -> None:
         )
         if start_token:
             normalised = with_start_token(normalised)
-        train = augment_demos(normalised, aug, up, np.random.default_rng(aug.seed))
+        if jitter > 0:
+            train = ridge_jittered(normalised, aug, up, np.random.default_rng(aug.seed), jitter)
+        else:
+            train = augment_demos(normalised, aug, up, np.random.default_rng(aug.seed))
         val = normalised.split("val")
         started = time.perf_counter()
         predictions, members = [], []

@@ -1,0 +1,74 @@
+"""benchmarks/assembly/val_sweep.py's ridge-consistent jitter: copies move as the ridge says."""
+
+from __future__ import annotations
+
+import importlib.util
+from dataclasses import replace
+from pathlib import Path
+from types import ModuleType
+
+import numpy as np
+
+from schemas.params.prep import AugmentParams
+from tptraj.data import DemoSet
+from tptraj.models.reference import RidgeBaseline
+from tptraj.prep.normalise import normalise_demos
+
+from .test_prep_synth import make_demos
+
+XYZ = ["x", "y", "z"]
+SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "assembly" / "val_sweep.py"
+
+
+def _val_sweep() -> ModuleType:
+    spec = importlib.util.spec_from_file_location("val_sweep", SCRIPT)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def aligned_demos(rng: np.random.Generator, tasks: dict[str, int]) -> DemoSet:
+    """Normalised demos of one length per task (as the ridge needs), every third one val."""
+    demos, _ = make_demos(rng, tasks, n_range=(60, 60))
+    split = np.where(np.arange(len(demos)) % 3 == 2, "val", "train")
+    return normalise_demos(replace(demos, index=demos.index.assign(split=split)))[0]
+
+
+def test_ridge_jitter_moves_paths_by_the_ridges_answer_to_the_moved_scene() -> None:
+    demos = aligned_demos(np.random.default_rng(3), {"a": 12, "b": 9})
+    # a zero-width angle range: the rotation is the identity, so the jitter alone is seen
+    aug = AugmentParams(copies=3, angle_min_deg=0.0, angle_max_deg=1e-9)
+    out = _val_sweep().ridge_jittered(demos, aug, "y", np.random.default_rng(0), 0.5)
+    train = demos.split("train")
+    assert len(out) == len(train) * (1 + aug.copies)
+    copies = out.index[out.index["source"] == "augment"]
+    assert sorted(set(copies["source_demo"])) == sorted(train.demo_ids)
+    ridge = RidgeBaseline().fit(train, demos.split("val"), np.random.default_rng(0))
+    sources = ridge.predict(train.without_trajectories()).set_index(["demo_id", "step"])
+    moved = ridge.predict(out.select(list(copies["demo_id"])).without_trajectories())
+    assert out.trajectories is not None and train.trajectories is not None
+    truth = out.trajectories.set_index(["demo_id", "step"])
+    recorded = train.trajectories.set_index(["demo_id", "step"])
+    largest = 0.0
+    for demo_id, source in zip(copies["demo_id"], copies["source_demo"], strict=True):
+        pred = moved[moved["demo_id"] == demo_id].set_index("step")[XYZ].to_numpy()
+        shift = pred - sources.loc[source][XYZ].to_numpy()  # (T, 3): the ridge's answer
+        path = truth.loc[demo_id][XYZ].to_numpy() - recorded.loc[source][XYZ].to_numpy()
+        np.testing.assert_allclose(path, shift, atol=1e-6)
+        scene = out.scenes[out.scenes["demo_id"] == demo_id][XYZ].to_numpy()
+        original = train.scenes[train.scenes["demo_id"] == source][XYZ].to_numpy()
+        largest = max(largest, float(np.abs(scene - original).max()))
+    assert largest > 0.05  # the scenes did move (normalised units)
+
+
+def test_ridge_jitter_at_scale_zero_copies_the_recorded_demos() -> None:
+    demos = aligned_demos(np.random.default_rng(4), {"a": 9})
+    aug = AugmentParams(copies=2, angle_min_deg=0.0, angle_max_deg=1e-9)
+    out = _val_sweep().ridge_jittered(demos, aug, "y", np.random.default_rng(0), 0.0)
+    assert out.trajectories is not None
+    copies = out.index[out.index["source"] == "augment"]
+    for demo_id, source in zip(copies["demo_id"], copies["source_demo"], strict=True):
+        a = out.trajectories[out.trajectories["demo_id"] == demo_id][XYZ].to_numpy()
+        b = out.trajectories[out.trajectories["demo_id"] == source][XYZ].to_numpy()
+        np.testing.assert_allclose(a, b, atol=1e-9)
