@@ -173,6 +173,7 @@ import json
 import time
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -234,16 +235,6 @@ def with_start_token(demos: DemoSet) -> DemoSet:
     return replace(demos, scenes=scenes)
 
 
-def _concat(parts: list[DemoSet]) -> DemoSet:
-    """One DemoSet of `parts` (same stats), their rows in order."""
-    return replace(
-        parts[0],
-        index=pd.concat([d.index for d in parts], ignore_index=True),
-        scenes=pd.concat([d.scenes for d in parts], ignore_index=True),
-        trajectories=pd.concat([d.trajectories for d in parts], ignore_index=True),
-    )
-
-
 def ridge_jittered(
     demos: DemoSet, aug: AugmentParams, up_axis: str, rng: np.random.Generator, scale: float
 ) -> DemoSet:
@@ -259,8 +250,8 @@ def ridge_jittered(
     ridge = RidgeBaseline().fit(train, val, np.random.default_rng(0))
     trajs = {str(k): v.sort_values("step") for k, v in train.trajectories.groupby("demo_id")}
     scenes = {str(k): v for k, v in train.scenes.groupby("demo_id")}
-    jittered: list[DemoSet] = []
-    dtypes = train.index.dtypes.to_dict()
+    index_rows: list[dict[Any, Any]] = []
+    scene_parts, traj_parts = [], []
     for task in train.tasks:
         sub, state = train.task(task), ridge.tasks_[task]
         features = object_features(sub, state.objects)  # (N, 3·objects)
@@ -282,15 +273,26 @@ def ridge_jittered(
                 traj = trajs[demo_id].assign(demo_id=name)
                 shift = np.einsum("p,ptc->tc", delta, w)[: len(traj)]  # (T, 3)
                 traj[XYZ] = traj[XYZ].to_numpy() + shift
-                index = pd.DataFrame([{**row, "demo_id": name}]).astype(dtypes)
-                jittered.append(replace(train, index=index, scenes=scene, trajectories=traj))
-    moved = _concat(jittered)
+                index_rows.append({**row, "demo_id": name})
+                scene_parts.append(scene)
+                traj_parts.append(traj)
+    moved = replace(
+        train,
+        index=pd.DataFrame(index_rows).astype(train.index.dtypes.to_dict()),
+        scenes=pd.concat(scene_parts, ignore_index=True),
+        trajectories=pd.concat(traj_parts, ignore_index=True),
+    )
     rotated = augment_demos(moved, aug.model_copy(update={"copies": 1}), up_axis, rng)
     copies = rotated.select(list(rotated.index["demo_id"][rotated.index["source"] == "augment"]))
     # augment names the jittered demo as the source: point back to the recorded one
     recorded = dict(zip(moved.index["demo_id"], moved.index["source_demo"], strict=True))
     index = copies.index.assign(source_demo=copies.index["source_demo"].map(recorded))
-    return _concat([train, replace(copies, index=index)])
+    return replace(
+        train,
+        index=pd.concat([train.index, index], ignore_index=True),
+        scenes=pd.concat([train.scenes, copies.scenes], ignore_index=True),
+        trajectories=pd.concat([train.trajectories, copies.trajectories], ignore_index=True),
+    )
 
 
 def val_scores(pred: pd.DataFrame, val: DemoSet) -> dict[str, dict[str, float]]:
@@ -324,26 +326,24 @@ def main() -> None:
     args = ap.parse_args()
     params = yaml.safe_load((HERE / "params.yaml").read_text())
     entry, aug_entry = dict(params["models"]["tp_transformer"]), dict(params["augment"])
-    position_only: list[str] = []
-    dropped: list[str] = []  # in addition to the import's own drop_objects
-    start_token = False
-    jitter = 0.0  # ridge_jittered's scale; 0: augment_demos alone
+    # the keys that are neither model nor augment fields, with their defaults
+    special: dict[str, Any] = {
+        "import.position_only_types": [],
+        "import.drop_objects": [],  # in addition to the import's own drop_objects
+        "import.start_token": False,
+        "jitter.scale": 0.0,  # ridge_jittered's scale; 0: augment_demos alone
+    }
     for item in args.overrides:
         key, _, value = item.partition("=")
-        if key == "import.position_only_types":
-            position_only = list(yaml.safe_load(value))
-            continue
-        if key == "import.drop_objects":
-            dropped = list(yaml.safe_load(value))
-            continue
-        if key == "import.start_token":
-            start_token = bool(yaml.safe_load(value))
-            continue
-        if key == "jitter.scale":
-            jitter = float(yaml.safe_load(value))
+        if key in special:
+            special[key] = yaml.safe_load(value)
             continue
         target = aug_entry if key.startswith("aug.") else entry
         target[key.removeprefix("aug.")] = yaml.safe_load(value)
+    position_only = list(special["import.position_only_types"])
+    dropped = list(special["import.drop_objects"])
+    start_token = bool(special["import.start_token"])
+    jitter = float(special["jitter.scale"])
     model_params = TransformerParams.model_validate(entry)
     aug = AugmentParams.model_validate(aug_entry)
     up = str(params["scene"]["up_axis"])
