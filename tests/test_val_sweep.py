@@ -1,4 +1,5 @@
-"""benchmarks/assembly/val_sweep.py's ridge-consistent jitter: copies move as the ridge says."""
+"""benchmarks/assembly/val_sweep.py's extra training sets: the ridge-consistent jitter (copies
+move as the ridge says) and the horizontal shifts."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ import numpy as np
 from schemas.params.prep import AugmentParams
 from tptraj.data import DemoSet
 from tptraj.models.reference import RidgeBaseline
+from tptraj.prep.augment import augment_demos
 from tptraj.prep.normalise import normalise_demos
 
 from .test_prep_synth import make_demos
@@ -72,3 +74,28 @@ def test_ridge_jitter_at_scale_zero_copies_the_recorded_demos() -> None:
         a = out.trajectories[out.trajectories["demo_id"] == demo_id][XYZ].to_numpy()
         b = out.trajectories[out.trajectories["demo_id"] == source][XYZ].to_numpy()
         np.testing.assert_allclose(a, b, atol=1e-9)
+
+
+def test_shifted_moves_each_copy_rigidly_and_horizontally_and_keeps_the_recorded_demos() -> None:
+    demos = aligned_demos(np.random.default_rng(5), {"a": 9})
+    aug = AugmentParams(copies=2, angle_min_deg=-30.0, angle_max_deg=30.0)
+    rotated = augment_demos(demos, aug, "y", np.random.default_rng(0))
+    out = _val_sweep().shifted(rotated, 30.0, "y", np.random.default_rng(1))
+    assert out.trajectories is not None and rotated.trajectories is not None
+    assert demos.stats is not None
+    offsets = []
+    for row in rotated.index.itertuples():
+        table = []
+        for a, b in ((out.scenes, rotated.scenes), (out.trajectories, rotated.trajectories)):
+            moved = a[a["demo_id"] == row.demo_id][XYZ].to_numpy()
+            table.append(moved - b[b["demo_id"] == row.demo_id][XYZ].to_numpy())
+        delta = np.concatenate(table)  # (objects + steps, 3)
+        np.testing.assert_allclose(delta, np.broadcast_to(delta[0], delta.shape), atol=1e-12)
+        assert delta[0, 1] == 0.0  # nothing moves along the up axis
+        if row.source == "augment":
+            offsets.append(delta[0] * demos.stats.scale)
+        else:
+            assert not np.any(delta)
+    spread = np.asarray(offsets)[:, [0, 2]]
+    assert len(offsets) == 12 and np.all(np.abs(spread) > 0)
+    assert 10.0 < float(np.sqrt(np.mean(spread**2))) < 60.0  # σ = 30 mm

@@ -10,7 +10,8 @@ does: those types' orientations become unknown), or `import.drop_objects=[action
 `drop_objects`; the normalisation does not use scenes), or `import.start_token=true` (the
 gripper's step-0 pose, known before the robot moves, as one more scene object), or
 `jitter.scale=0.5` (`ridge_jittered`: each copy's scene is first jittered as the data's scenes
-vary and its path moved by the ridge's answer, then rotated); values are YAML. Run from the
+vary and its path moved by the ridge's answer, then rotated), or `shift.mm=30` (`shifted`: each
+rotated copy also moved by a horizontal offset ~ N(0, 30² mm²)); values are YAML. Run from the
 project root after `dvc repro benchmarks/assembly/dvc.yaml` (it reads each seed's
 runs/<seed>/data/normalised and re-augments the train split itself). It trains
 on the train split, scores the validation demos only (the test demos are never read), prints
@@ -89,6 +90,7 @@ predictions, except the first session's rows, whose NDQ is the best epoch's):
 | d128: ridge-consistent scene jitter, scale 0.25 ¹⁸ | 13.99 | 13.85 | 12.28 | 13.37 | 0.054 |
 | d128: ridge-consistent scene jitter, scale 0.5 ¹⁸ | 13.85 | 13.38 | 13.12 | 13.45  | 0.055   |
 | d128: ridge-consistent scene jitter, scale 1 ¹⁸  | 14.50 | 13.42 | 13.54 | 13.82  | 0.059   |
+| d128: copies also shifted, σ 30 mm per axis ¹⁹   | 14.76 | 14.32 | 12.72 | 13.93  | 0.051   |
 
 ¹ branch `exp/offset-from-ridge` (not on main): the transformer learns the residual of a
 per-task ridge prior; with the leave-one-out prior (whose residuals on the training demos are
@@ -159,6 +161,9 @@ the network with ridge had helped. Scale 0.5 and 1 ran in a prototype script tha
 frame-equal training sets (checked on seed 9871). On seeds 9874 / 9875 the chosen
 configuration scores 12.72 / 13.68 and scale 0.5 12.68 / 14.19, so over all five seeds
 13.48 against 13.44: a tie, not adopted.
+¹⁹ `shift.mm=30` (`shifted`, 2026-12-14): each rotated copy, scene and path together, also
+moved by one horizontal offset ~ N(0, σ² I₂): translations beyond what the random pivots
+give. Worse on two seeds of three (+0.26 mm on the mean): not adopted.
 
 The noise floor: on seed 9871 the three training seeds of the ±30° variant alone give 15.12,
 16.20 and 14.42 mm, so single-seed differences under ~1 mm mean nothing; ±45° was adopted
@@ -295,6 +300,24 @@ def ridge_jittered(
     )
 
 
+def shifted(demos: DemoSet, sigma_mm: float, up_axis: str, rng: np.random.Generator) -> DemoSet:
+    """`demos` with every augmented copy (scene and trajectory together) moved by one
+    horizontal offset ~ N(0, sigma_mm² I₂), drawn per copy in index order: rigid
+    translations on top of the rotations; the recorded demos stay as they are."""
+    assert demos.trajectories is not None and demos.stats is not None
+    copies = demos.index["demo_id"][demos.index["source"] == "augment"].astype(str).to_numpy()
+    horizontal = [c for c in XYZ if c != up_axis.lstrip("+-")]
+    offsets = rng.standard_normal((len(copies), 2)) * sigma_mm / demos.stats.scale
+    by_copy = pd.DataFrame(offsets, columns=horizontal).assign(demo_id=copies)
+    moved = []
+    for table in (demos.scenes, demos.trajectories):
+        shift = table[["demo_id"]].astype({"demo_id": str}).merge(by_copy, on="demo_id", how="left")
+        out = table.copy()
+        out[horizontal] = out[horizontal].to_numpy() + shift[horizontal].fillna(0.0).to_numpy()
+        moved.append(out)
+    return replace(demos, scenes=moved[0], trajectories=moved[1])
+
+
 def val_scores(pred: pd.DataFrame, val: DemoSet) -> dict[str, dict[str, float]]:
     """Validation ADE in mm and NDQ per sub-task (mean over its demos), from a normalised
     prediction of the validation demos."""
@@ -332,6 +355,7 @@ def main() -> None:
         "import.drop_objects": [],  # in addition to the import's own drop_objects
         "import.start_token": False,
         "jitter.scale": 0.0,  # ridge_jittered's scale; 0: augment_demos alone
+        "shift.mm": 0.0,  # shifted's sigma; 0: no translations
     }
     for item in args.overrides:
         key, _, value = item.partition("=")
@@ -364,6 +388,8 @@ def main() -> None:
             train = ridge_jittered(normalised, aug, up, np.random.default_rng(aug.seed), jitter)
         else:
             train = augment_demos(normalised, aug, up, np.random.default_rng(aug.seed))
+        if float(special["shift.mm"]) > 0:
+            train = shifted(train, float(special["shift.mm"]), up, np.random.default_rng(1))
         val = normalised.split("val")
         started = time.perf_counter()
         predictions, members = [], []
