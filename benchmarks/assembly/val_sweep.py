@@ -91,6 +91,7 @@ predictions, except the first session's rows, whose NDQ is the best epoch's):
 | d128: ridge-consistent scene jitter, scale 0.5 ¹⁸ | 13.85 | 13.38 | 13.12 | 13.45  | 0.055   |
 | d128: ridge-consistent scene jitter, scale 1 ¹⁸  | 14.50 | 13.42 | 13.54 | 13.82  | 0.059   |
 | d128: copies also shifted, σ 30 mm per axis ¹⁹   | 14.76 | 14.32 | 12.72 | 13.93  | 0.051   |
+| d128: decoder tokens carry the mean pose ²⁰       | 14.69 | 13.60 | 12.95 | 13.74  | 0.051   |
 
 ¹ branch `exp/offset-from-ridge` (not on main): the transformer learns the residual of a
 per-task ridge prior; with the leave-one-out prior (whose residuals on the training demos are
@@ -164,6 +165,9 @@ configuration scores 12.72 / 13.68 and scale 0.5 12.68 / 14.19, so over all five
 ¹⁹ `shift.mm=30` (`shifted`, 2026-12-14): each rotated copy, scene and path together, also
 moved by one horizontal offset ~ N(0, σ² I₂): translations beyond what the random pivots
 give. Worse on two seeds of three (+0.26 mm on the mean): not adopted.
+²⁰ branch `exp/query-prior` (`query_pose: mean`): each decoder token's pose slot holds the
+per-task, per-step mean pose (the `offset_from_mean` prior) instead of zeros, so the
+cross-attention can weigh the objects by where the gripper usually is at that step: a tie.
 
 The noise floor: on seed 9871 the three training seeds of the ±30° variant alone give 15.12,
 16.20 and 14.42 mm, so single-seed differences under ~1 mm mean nothing; ±45° was adopted
