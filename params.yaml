@@ -27,6 +27,8 @@ models:
   tppromp: {}
   mean: {}
   ridge: {}
+  # ridge on the objects chosen on the validation split (greedy forward selection, with λ)
+  ridge_select: {}
   frame_mean: {}
 
 # Invalid-demo filter (thesis §3.3.1) + split assignment; schemas/params/prep.py FilterParams.

@@ -27,7 +27,13 @@ from tptraj.geometry import (
 from tptraj.models.frames import FrameSpec, frame_names, frame_transforms, poses_to_local
 from tptraj.models.gaussian import fit_tp_gmm, gaussian_product, gmr
 from tptraj.models.kmp import KMPModel, kmp_predict
-from tptraj.models.reference import FrameMeanBaseline, MeanBaseline, RidgeBaseline
+from tptraj.models.reference import (
+    FrameMeanBaseline,
+    MeanBaseline,
+    RidgeBaseline,
+    RidgeSelectBaseline,
+    select_forward,
+)
 from tptraj.models.tpgmm import TPGMMModel, frame_data
 from tptraj.models.tppromp import TPProMPModel, basis, fit_promp, promp_steps
 from tptraj.prep.normalise import NormStats
@@ -304,3 +310,39 @@ def test_frame_mean_picks_the_frame_the_motion_lives_in() -> None:
     model = FrameMeanBaseline().fit(train, val, np.random.default_rng(0))
     assert model.tasks_["t"].info["frame"] == "b1"
     assert ade_mm(model, val, world) < 1e-6
+
+
+def with_distractor(demos: DemoSet, rng: np.random.Generator) -> DemoSet:
+    """`demos` with one more object per scene, "rock1", at a random place: the motion ignores it."""
+    rocks = demos.scenes.groupby("demo_id", sort=False).head(1).copy()
+    rocks["individual"], rocks["object_type"] = "rock1", "rock"
+    rocks[["x", "y", "z"]] = rng.normal(0.0, 1.0, (len(rocks), 3))
+    scenes = pd.concat([demos.scenes, rocks], ignore_index=True)
+    return replace(demos, scenes=scenes.sort_values("demo_id", kind="stable"))
+
+
+def test_ridge_select_leaves_out_an_object_the_motion_ignores(lab) -> None:
+    world, (train, val, test) = lab
+    rng = np.random.default_rng(7)
+    train, val, test = (with_distractor(d.task("push"), rng) for d in (train, val, test))
+    config = RidgeConfig(lambdas=[1e-6, 1e-3, 1.0])
+    every = RidgeBaseline(config).fit(train, val, np.random.default_rng(0))
+    chosen = RidgeSelectBaseline(config).fit(train, val, np.random.default_rng(0))
+    assert every.tasks_["push"].objects == ["puck1", "rock1"]
+    assert chosen.tasks_["push"].objects == ["puck1"]
+    rounds = chosen.tasks_["push"].info["selection"]
+    assert [r["added"] for r in rounds] == ["puck1", None]
+    # the rock's noise costs the full ridge on 12 demos; the selected one keeps the 1 mm noise
+    assert ade_mm(chosen, test, world) < 2.5 < ade_mm(every, test, world)
+
+
+def test_select_forward_adds_while_the_score_falls() -> None:
+    target = {"b", "d"}
+
+    def score(chosen: list[str]) -> float:  # distance to the target set, ties broken by size
+        return len(target.symmetric_difference(chosen)) + 0.01 * len(chosen)
+
+    chosen, rounds = select_forward(["a", "b", "c", "d"], score)
+    assert chosen == ["b", "d"]
+    assert [r["added"] for r in rounds] == ["b", "d", None]
+    assert rounds[0]["scores"] == pytest.approx({"a": 3.01, "b": 1.01, "c": 3.01, "d": 1.01})

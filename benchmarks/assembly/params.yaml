@@ -6,7 +6,7 @@ benchmark:
   manifest: n15_v3t3
   seeds: [9871, 9872, 9873, 9874, 9875]
   # must list exactly the entries of section `models` (evaluate scores every entry)
-  models: [mean, ridge, frame_mean, tpgmm, kmp, tppromp, tp_transformer]
+  models: [mean, ridge, ridge_select, frame_mean, tpgmm, kmp, tppromp, tp_transformer]
   runs: runs
   results_json: results.json
   results_md: RESULTS.md
@@ -103,4 +103,6 @@ models:
   tppromp: {up_axis: z}
   mean: {}
   ridge: {}
+  # the objects too are chosen on the validation demos (greedy forward selection, with λ)
+  ridge_select: {}
   frame_mean: {up_axis: z}

@@ -4,6 +4,9 @@
 - `ridge`: per task and step, a ridge regression of the gripper pose on the objects' initial
   positions (all steps solved at once; intercept unpenalised; λ picked on the validation split
   by position ADE, `default_lambda` without one).
+- `ridge_select`: `ridge` on the objects a greedy forward selection picks on the validation
+  split (with λ): objects that a task does not handle only add noise to a regression fitted on
+  a handful of demos. Without a validation split it is `ridge` on every object.
 - `frame_mean`: per task, the per-step mean of the training trajectories expressed in one
   frame (object, paired-object or world), mapped back through the test scene's frame; the frame
   is picked on the validation split (on the training split when there is none) — TP-GMM's idea
@@ -18,6 +21,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -122,6 +126,28 @@ def object_features(demos: DemoSet, objects: list[str]) -> FloatArray:
                      for d in demos.demo_ids])
 
 
+def select_forward(
+    candidates: list[str], score: Callable[[list[str]], float]
+) -> tuple[list[str], list[dict[str, Any]]]:
+    """Greedy forward selection: start from no object, add the candidate that lowers
+    `score` (of a non-empty subset, in candidate order) most, stop when none lowers it.
+    Returns the chosen subset in candidate order and each round's scores."""
+    chosen: list[str] = []
+    best, rounds = np.inf, []
+    while len(chosen) < len(candidates):
+        trials = {
+            o: score([c for c in candidates if c in chosen or c == o])
+            for o in candidates
+            if o not in chosen
+        }
+        pick = min(trials, key=lambda o: trials[o])
+        rounds.append({"scores": trials, "added": pick if trials[pick] < best else None})
+        if not trials[pick] < best:
+            break
+        best, chosen = trials[pick], chosen + [pick]
+    return [c for c in candidates if c in chosen], rounds
+
+
 def ridge_fit(x: FloatArray, y: FloatArray, lam: float) -> tuple[FloatArray, FloatArray,
                                                                   FloatArray]:
     """Ridge with unpenalised intercept. x (N, P), y (N, Q) -> x_mean, y_mean, W (P, Q)."""
@@ -135,6 +161,7 @@ def ridge_fit(x: FloatArray, y: FloatArray, lam: float) -> tuple[FloatArray, Flo
 class RidgeBaseline(TrajectoryModel):
     name = "ridge"
     config_class = RidgeConfig
+    selects_objects = False  # ridge_select: the objects are chosen on the validation split
 
     def _targets(self, demos: DemoSet, dim: int, reference: FloatArray | None) -> FloatArray:
         poses = demos.trajectory_array()[..., :dim]
@@ -155,24 +182,34 @@ class RidgeBaseline(TrajectoryModel):
             has_ori = bool(sub.index["has_orientation"].any())
             dim = 7 if has_ori else 3
             objects = common_individuals(sub.scenes, sub.demo_ids)
-            x = object_features(sub, objects)
             poses = self._targets(sub, dim, None)
             y = poses.reshape(len(sub), -1)
             sub_val = val.task(task) if val is not None and task in val.tasks else None
             scores: dict[str, float] = {}
+            info: dict[str, Any] = {}
             if sub_val is not None and len(sub_val) > 0:
-                xv = object_features(sub_val, objects)
                 truth = sub_val.trajectory_array()
-                for lam in cfg.lambdas:
-                    xm, ym, w = ridge_fit(x, y, lam)
-                    pred = ((xv - xm) @ w + ym).reshape(len(sub_val), steps, dim)
-                    scores[repr(lam)] = position_ade(pred, truth)
+
+                def val_ade(chosen: list[str]) -> dict[str, float]:
+                    x, xv = object_features(sub, chosen), object_features(sub_val, chosen)
+                    out = {}
+                    for lam in cfg.lambdas:
+                        xm, ym, w = ridge_fit(x, y, lam)
+                        pred = ((xv - xm) @ w + ym).reshape(len(sub_val), steps, dim)
+                        out[repr(lam)] = position_ade(pred, truth)
+                    return out
+
+                if self.selects_objects:
+                    objects, info["selection"] = select_forward(
+                        objects, lambda chosen: min(val_ade(chosen).values())
+                    )
+                scores = val_ade(objects)
                 lam_best = min(cfg.lambdas, key=lambda v: scores[repr(v)])
             else:
                 lam_best = cfg.default_lambda
-            xm, ym, w = ridge_fit(x, y, lam_best)
+            xm, ym, w = ridge_fit(object_features(sub, objects), y, lam_best)
             self.tasks_[task] = RidgeState(objects, has_ori, steps, rate_hz(sub), lam_best,
-                                           xm, ym, w, {"val_ade": scores})
+                                           xm, ym, w, {"val_ade": scores, **info})
             self.fit_seconds_[task] = time.perf_counter() - start
 
     def _predict_task(self, state: RidgeState, request: DemoSet) -> FloatArray:
@@ -207,3 +244,9 @@ class RidgeBaseline(TrajectoryModel):
                                            float(m["lam"]), arrays[f"t{k}_x_mean"],
                                            arrays[f"t{k}_y_mean"], arrays[f"t{k}_weights"],
                                            dict(m["info"]))
+
+
+@register
+class RidgeSelectBaseline(RidgeBaseline):
+    name = "ridge_select"
+    selects_objects = True
