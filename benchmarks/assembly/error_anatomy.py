@@ -26,10 +26,10 @@ dropout, gave the transformer 13.4 / 7.1 / 14.1 / 7.4):
 | mean           | 66.0 | 36.7 | 35.0        | 48.2        |
 
 The ADE column reproduces RESULTS.md. For the three best models, about half of the error or
-more is timing: their predicted points lie 6–7.5 mm from the true path, but while the gripper moves they
-run ahead of or behind the demonstrator by ~15 mm along it, twice the error across it. Within a
-phase, the demonstrator's speed is not fixed by the phase-aligned data, and an open-loop model
-can predict it only as far as the scene determines it.
+more is timing: their predicted points lie 6–7.5 mm from the true path, but while the gripper
+moves they run ahead of or behind the demonstrator by ~15 mm along it, twice the error across
+it. Within a phase, the demonstrator's speed is not fixed by the phase-aligned data, and an
+open-loop model can predict it only as far as the scene determines it.
 """
 
 from __future__ import annotations

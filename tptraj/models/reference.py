@@ -19,9 +19,9 @@ renormalised (the tight clusters of aligned data make that accurate).
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -141,8 +141,9 @@ def select_forward(
             if o not in chosen
         }
         pick = min(trials, key=lambda o: trials[o])
-        rounds.append({"scores": trials, "added": pick if trials[pick] < best else None})
-        if not trials[pick] < best:
+        improves = trials[pick] < best
+        rounds.append({"scores": trials, "added": pick if improves else None})
+        if not improves:
             break
         best, chosen = trials[pick], chosen + [pick]
     return [c for c in candidates if c in chosen], rounds
