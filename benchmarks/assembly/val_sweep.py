@@ -193,7 +193,7 @@ from schemas.params.prep import AugmentParams
 from schemas.params.transformer import TransformerParams
 from tptraj import io
 from tptraj.data import DemoSet
-from tptraj.geometry import ndq
+from tptraj.geometry import axis_vector, ndq
 from tptraj.importers import scenes_frame
 from tptraj.models.ensemble import ensemble_mean
 from tptraj.models.reference import RidgeBaseline, object_features
@@ -310,7 +310,7 @@ def shifted(demos: DemoSet, sigma_mm: float, up_axis: str, rng: np.random.Genera
     translations on top of the rotations; the recorded demos stay as they are."""
     assert demos.trajectories is not None and demos.stats is not None
     copies = demos.index["demo_id"][demos.index["source"] == "augment"].astype(str).to_numpy()
-    horizontal = [c for c in XYZ if c != up_axis.lstrip("+-")]
+    horizontal = [c for c, u in zip(XYZ, axis_vector(up_axis), strict=True) if u == 0.0]
     offsets = rng.standard_normal((len(copies), 2)) * sigma_mm / demos.stats.scale
     by_copy = pd.DataFrame(offsets, columns=horizontal).assign(demo_id=copies)
     moved = []
