@@ -223,6 +223,22 @@ def test_training_attention_without_its_dropout_equals_the_fused_kernel(monkeypa
         torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6)
 
 
+def test_attention_dropout_sets_the_attention_weights_rate_apart_from_the_rest() -> None:
+    vocab = Vocabulary.from_data(["a", "b"], ["t1"], 20, 12.5)
+
+    def rates(net: TPTransformerNet) -> tuple[set[float], set[float]]:
+        attention = {m.dropout for m in net.modules() if isinstance(m, modeling.Attention)}
+        return attention, {m.p for m in net.modules() if isinstance(m, modeling.Dropout)}
+
+    params = TransformerParams(dropout=0.2, attention_dropout=0.0)
+    assert rates(TPTransformerNet(NetworkConfig.from_params(params, vocab))) == ({0.0}, {0.2})
+    default = NetworkConfig.from_params(TransformerParams(dropout=0.2), vocab)
+    assert rates(TPTransformerNet(default)) == ({0.2}, {0.2})
+    # a network config saved before the field existed loads with the attention rate = dropout
+    saved = {k: v for k, v in default.to_json().items() if k != "attention_dropout"}
+    assert NetworkConfig(**saved).attention_p == 0.2
+
+
 def test_registered_and_presets_override() -> None:
     # REGISTRY, not get_model_class: the latter imports every model module of the project
     assert REGISTRY["tp_transformer"] is TPTransformer

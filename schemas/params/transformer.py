@@ -81,6 +81,9 @@ class TransformerParams(ParamsSection):
     n_decoder_layers: int = Field(default=int(_D["n_decoder_layers"]), ge=1)
     d_ff: int = Field(default=int(_D["d_ff"]), ge=1)
     dropout: float = Field(default=float(_D["dropout"]), ge=0, lt=1)
+    # dropout on the attention weights; None: `dropout` (as torch.nn.Transformer). With 0,
+    # training calls scaled_dot_product_attention as inference does
+    attention_dropout: float | None = Field(default=None, ge=0, lt=1)
     # False: every step attends to every step (the thesis decodes all steps at once)
     causal: bool = bool(_D["causal"])
     # the decoder gets one token per `decoder_stride` steps and the steps between are

@@ -131,6 +131,12 @@ class NetworkConfig:
     causal: bool
     # default 1: models saved before the stride existed load unchanged
     decoder_stride: int = 1
+    # None: `dropout` (models saved before it existed load unchanged)
+    attention_dropout: float | None = None
+
+    @property
+    def attention_p(self) -> float:
+        return self.dropout if self.attention_dropout is None else self.attention_dropout
 
     @classmethod
     def from_params(cls, params: TransformerParams, vocabulary: Vocabulary) -> NetworkConfig:
@@ -144,6 +150,7 @@ class NetworkConfig:
             dropout=params.dropout,
             causal=params.causal,
             decoder_stride=params.decoder_stride,
+            attention_dropout=params.attention_dropout,
         )
 
     def to_json(self) -> dict[str, Any]:

@@ -134,7 +134,7 @@ class FeedForward(nn.Module):
 class EncoderLayer(nn.Module):
     def __init__(self, cfg: NetworkConfig) -> None:
         super().__init__()
-        self.attn = Attention(cfg.d_model, cfg.n_heads, cfg.dropout)
+        self.attn = Attention(cfg.d_model, cfg.n_heads, cfg.attention_p)
         self.ff = FeedForward(cfg.d_model, cfg.d_ff, cfg.dropout)
         self.norm1 = nn.LayerNorm(cfg.d_model)
         self.norm2 = nn.LayerNorm(cfg.d_model)
@@ -149,8 +149,8 @@ class EncoderLayer(nn.Module):
 class DecoderLayer(nn.Module):
     def __init__(self, cfg: NetworkConfig) -> None:
         super().__init__()
-        self.self_attn = Attention(cfg.d_model, cfg.n_heads, cfg.dropout)
-        self.cross_attn = Attention(cfg.d_model, cfg.n_heads, cfg.dropout)
+        self.self_attn = Attention(cfg.d_model, cfg.n_heads, cfg.attention_p)
+        self.cross_attn = Attention(cfg.d_model, cfg.n_heads, cfg.attention_p)
         self.ff = FeedForward(cfg.d_model, cfg.d_ff, cfg.dropout)
         self.norm1 = nn.LayerNorm(cfg.d_model)
         self.norm2 = nn.LayerNorm(cfg.d_model)
