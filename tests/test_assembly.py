@@ -444,3 +444,23 @@ def test_k_sweep_reaggregates_a_seed_subset_by_the_protocol_rule() -> None:
         assert math.isclose(every["models"][name]["overall"]["ade_mm"]["std"], overall["std"])
         by_task = [t["per_seed"]["9871"]["ade_mm"] for t in entry["tasks"].values()]
         assert math.isclose(one["models"][name]["overall"]["ade_mm"]["mean"], np.mean(by_task))
+
+
+def test_k_sweep_marks_rows_whose_transformer_settings_differ_from_the_committed_run() -> None:
+    sweep = _k_sweep()
+    committed = io.read_json(BENCH / "results.json")
+    entry = {"d_model": 128, "max_epochs": 40, "patience": 40, "attention_dropout": 0.0}
+
+    def run(k: int, **changes: Any) -> dict:
+        models = {"tp_transformer": {**entry, **changes}}
+        return {"meta": {**committed["meta"], "models": models}, "models": committed["models"]}
+
+    unrecorded = {k: v for k, v in committed["meta"].items() if k != "models"}
+    earlier = {"meta": unrecorded, "models": committed["models"]}
+    rows = [(1, run(1, max_epochs=320, patience=320)), (2, run(2, d_model=64)), (5, earlier)]
+    text = sweep.render([*rows, (15, run(15))], 40)
+    table = {line.split(" | ")[0].lstrip("| "): line for line in text.splitlines() if "|" in line}
+    assert table["1"].endswith("| same |")  # the epochs are what the sweep scales
+    assert table["2"].endswith("| differ: d_model=64 |")
+    assert table["5"].endswith("| not recorded |")
+    assert table["15"].endswith("| same |")

@@ -149,7 +149,7 @@ stages:
       - ../../tptraj/benchmark.py
       - ../../${import_poses.source}/published_results.json
       - ../../${import_poses.source}/splits.json
-    params: [benchmark, import_poses.source, paths.reports]
+    params: [benchmark, import_poses.source, paths.reports, models]
     metrics:
       - ${benchmark.results_json}:
           cache: false

@@ -24,6 +24,7 @@ def main() -> None:
     bench = io.load_params("benchmark", BenchmarkParams)
     paths = io.load_params("paths", PathsParams)
     imp = io.load_params("import_poses", ImportPosesParams)
+    models = io.read_params_file()["models"]  # recorded so that runs can be compared later
     dataset = resolve_dataset(imp.source, Path.cwd())
     rows = []
     for seed in bench.seeds:
@@ -47,6 +48,7 @@ def main() -> None:
             "seeds": list(bench.seeds),
             "protocol": "published_results.json -> protocol; open-loop prediction "
             "from the initial ZED scene",
+            "models": models,
         },
     }
     io.write_json(results, bench.results_json)
