@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import stat
 from pathlib import Path
 
 import pandas as pd
@@ -78,6 +80,23 @@ def test_reader_accepts_large_string(tmp_path: Path) -> None:
 def test_json_atomic_and_sorted(tmp_path: Path) -> None:
     io.write_json({"b": 1, "a": [1.5]}, tmp_path / "r.json")
     assert (tmp_path / "r.json").read_text() == '{\n  "a": [\n    1.5\n  ],\n  "b": 1\n}\n'
+
+
+def test_atomic_writes_get_the_permissions_a_plain_open_would(tmp_path: Path) -> None:
+    # mkstemp makes 0o600 files; an artifact must be as readable as open(path, "w") makes it
+    old = os.umask(0o027)
+    try:
+        io.write_json({"a": 1}, tmp_path / "new.json")
+        assert stat.S_IMODE((tmp_path / "new.json").stat().st_mode) == 0o640
+        existing = tmp_path / "existing.json"
+        existing.write_text("{}")
+        existing.chmod(0o604)
+        io.write_json({"a": 2}, existing)
+        assert stat.S_IMODE(existing.stat().st_mode) == 0o604
+        assert existing.read_text() == '{\n  "a": 2\n}\n'
+    finally:
+        os.umask(old)
+    assert os.umask(old) == old  # the umask read did not change it
 
 
 def test_params_unknown_key_rejected(tmp_path: Path) -> None:

@@ -36,11 +36,27 @@ PathLike = str | os.PathLike[str]
 P = TypeVar("P", bound=BaseModel)
 
 
+def _mode_for(target: Path) -> int:
+    """The permission bits a plain `open(target, "w")` would leave on `target`."""
+    try:
+        return target.stat().st_mode & 0o7777
+    except FileNotFoundError:
+        umask = os.umask(0)  # the only portable way to read it is to set it
+        os.umask(umask)
+        return 0o666 & ~umask
+
+
 @contextmanager
 def atomic_path(path: PathLike, suffix: str = "") -> Iterator[Path]:
-    """Yield a temporary path beside `path`; rename it onto `path` only if the block succeeds."""
+    """Yield a temporary path beside `path`; rename it onto `path` only if the block succeeds.
+
+    The result gets the permissions `open(path, "w")` would give it: an existing file's mode,
+    else 0o666 less the umask (mkstemp's 0o600 would hide shared artifacts from a team's
+    other users, and from DVC's shared cache).
+    """
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
+    mode = _mode_for(target)
     fd, tmp_name = tempfile.mkstemp(
         prefix=f".{target.name}.", suffix=suffix + ".tmp", dir=target.parent
     )
@@ -48,6 +64,7 @@ def atomic_path(path: PathLike, suffix: str = "") -> Iterator[Path]:
     tmp = Path(tmp_name)
     try:
         yield tmp
+        os.chmod(tmp, mode)
         os.replace(tmp, target)
     finally:
         if tmp.exists():

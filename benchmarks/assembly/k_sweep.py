@@ -59,7 +59,8 @@ def run_k(params: dict, k: int, seeds: list[int]) -> None:
     epochs, warmup = scaled_epochs(
         params["models"]["tp_transformer"], int(params["augment"]["copies"]), k
     )
-    entry.update(max_epochs=epochs, warmup_epochs=warmup, patience=epochs)
+    # patience = epochs: no early stop, so every K trains the same number of steps
+    entry.update(zip(EPOCH_KEYS, (epochs, warmup, epochs), strict=True))
     (HERE / "params.yaml").write_text(yaml.safe_dump(sweep, sort_keys=False))
     print(f"K={k}: seeds {seeds}, transformer {epochs} epochs (warm-up {warmup})", flush=True)
     env = {**os.environ, "DVC_NO_ANALYTICS": "1"}
