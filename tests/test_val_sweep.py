@@ -4,11 +4,14 @@ move as the ridge says) and the horizontal shifts."""
 from __future__ import annotations
 
 import importlib.util
+import subprocess
+import sys
 from dataclasses import replace
 from pathlib import Path
 from types import ModuleType
 
 import numpy as np
+import pytest
 
 from schemas.params.prep import AugmentParams
 from tptraj.data import DemoSet
@@ -99,3 +102,16 @@ def test_shifted_moves_each_copy_rigidly_and_horizontally_and_keeps_the_recorded
     spread = np.asarray(offsets)[:, [0, 2]]
     assert len(offsets) == 12 and np.all(np.abs(spread) > 0)
     assert 10.0 < float(np.sqrt(np.mean(spread**2))) < 60.0  # σ = 30 mm
+
+
+@pytest.mark.parametrize(("flag", "value"), [("--threads", "0"), ("--members", "0")])
+def test_counts_below_one_are_refused_with_the_flag_named(flag: str, value: str) -> None:
+    # before: --threads 0 fell back to train.threads without a word
+    done = subprocess.run(
+        [sys.executable, str(SCRIPT), "probe", "9871", flag, value, "--log", "/dev/null"],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert done.returncode == 2
+    assert f"{flag}: expected an integer >= 1, got 0" in done.stderr

@@ -92,14 +92,16 @@ evaluate:
   dpi: 90
 
 models:
-  # 10 static rotation copies per demo: one epoch = 495 demos; ~3.7 min per seed on 2 cores.
+  # 10 static rotation copies per demo: one epoch = 495 demos; ~2 min per seed on 2 cores.
   # Chosen on the validation demos (val_sweep.py, seeds 9871-9873): output: offset_from_mean
   # (14.3 mm against 16.3 for output: pose); d_model 128 / d_ff 512 (13.39 mm against 13.88 for
   # the default preset's 64 / 256, better on each seed; 32 / 128: 18.3 on seed 9871);
   # attention_dropout 0 (13.33 mm against 13.84 on an Intel Xeon, better on each seed; the
-  # residual, feed-forward and input dropouts stay at 0.1)
+  # residual, feed-forward and input dropouts stay at 0.1); one encoder and one decoder layer
+  # (13.08 mm against 13.32 for 2 + 2 over seeds 9871-9875, better on 4 of 5; ~2x faster)
   tp_transformer: {preset: default, max_epochs: 40, batch_size: 32, warmup_epochs: 2, patience: 40,
-                   output: offset_from_mean, d_model: 128, d_ff: 512, attention_dropout: 0.0}
+                   output: offset_from_mean, d_model: 128, d_ff: 512, attention_dropout: 0.0,
+                   n_encoder_layers: 1, n_decoder_layers: 1}
   tpgmm: {up_axis: z}
   kmp: {up_axis: z}
   tppromp: {up_axis: z}

@@ -206,6 +206,10 @@ def main() -> None:
     )
     ap.add_argument("--log", default=str(HERE / "val_sweep.log"))
     args = ap.parse_args()
+    if args.members < 1:
+        ap.error(f"--members: expected an integer >= 1, got {args.members}")
+    if args.threads is not None and args.threads < 1:
+        ap.error(f"--threads: expected an integer >= 1, got {args.threads}")
     params = yaml.safe_load((HERE / "params.yaml").read_text())
     entry, aug_entry = dict(params["models"]["tp_transformer"]), dict(params["augment"])
     # the keys that are neither model nor augment fields, with their defaults
@@ -230,7 +234,8 @@ def main() -> None:
     model_params = TransformerParams.model_validate(entry)
     aug = AugmentParams.model_validate(aug_entry)
     up = str(params["scene"]["up_axis"])
-    torch.set_num_threads(args.threads or int(params["train"]["threads"]))
+    threads = int(params["train"]["threads"]) if args.threads is None else args.threads
+    torch.set_num_threads(threads)
     rows = []
     for seed in (int(s) for s in args.seeds.split(",")):
         run = HERE / params["benchmark"]["runs"] / str(seed) / "data" / "normalised"
