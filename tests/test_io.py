@@ -82,10 +82,12 @@ def test_json_atomic_and_sorted(tmp_path: Path) -> None:
     assert (tmp_path / "r.json").read_text() == '{\n  "a": [\n    1.5\n  ],\n  "b": 1\n}\n'
 
 
-def test_atomic_writes_get_the_permissions_a_plain_open_would(tmp_path: Path) -> None:
+def test_atomic_writes_get_the_permissions_a_plain_open_would(tmp_path: Path, monkeypatch) -> None:
     # mkstemp makes 0o600 files; an artifact must be as readable as open(path, "w") makes it
     old = os.umask(0o027)
     try:
+        # setting the process-wide umask, even briefly, races with other threads' writes
+        monkeypatch.setattr(os, "umask", lambda mask: pytest.fail(f"os.umask({mask:#o}) called"))
         io.write_json({"a": 1}, tmp_path / "new.json")
         assert stat.S_IMODE((tmp_path / "new.json").stat().st_mode) == 0o640
         existing = tmp_path / "existing.json"
@@ -94,9 +96,14 @@ def test_atomic_writes_get_the_permissions_a_plain_open_would(tmp_path: Path) ->
         io.write_json({"a": 2}, existing)
         assert stat.S_IMODE(existing.stat().st_mode) == 0o604
         assert existing.read_text() == '{\n  "a": 2\n}\n'
+        # a non-root write clears set-id bits; the rename keeps every other permission bit
+        existing.chmod(0o6754)
+        io.write_json({"a": 3}, existing)
+        assert stat.S_IMODE(existing.stat().st_mode) == 0o754
+        monkeypatch.undo()
     finally:
         os.umask(old)
-    assert os.umask(old) == old  # the umask read did not change it
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["existing.json", "new.json"]
 
 
 def test_params_unknown_key_rejected(tmp_path: Path) -> None:

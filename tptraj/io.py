@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
+import secrets
+import stat
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -33,38 +34,50 @@ from schemas.contract import (
 )
 
 PathLike = str | os.PathLike[str]
+_CREATE_ATTEMPTS = 100
 P = TypeVar("P", bound=BaseModel)
 
 
-def _mode_for(target: Path) -> int:
-    """The permission bits a plain `open(target, "w")` would leave on `target`."""
-    try:
-        return target.stat().st_mode & 0o7777
-    except FileNotFoundError:
-        umask = os.umask(0)  # the only portable way to read it is to set it
-        os.umask(umask)
-        return 0o666 & ~umask
+def _create_beside(target: Path, suffix: str) -> Path:
+    """Create an empty, uniquely named file beside `target` and return its path.
+
+    Created with mode 0o666 as `open(path, "w")` creates a file, so the kernel applies the
+    umask (or the directory's default ACL) itself: nothing sets the process-wide umask to read
+    it, which would race with other threads' file creation. mkstemp's 0o600 would hide shared
+    artifacts from a team's other users, and from DVC's shared cache.
+    """
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0)
+    for _ in range(_CREATE_ATTEMPTS):
+        tmp = target.parent / f".{target.name}.{secrets.token_hex(6)}{suffix}.tmp"
+        try:
+            os.close(os.open(tmp, flags, 0o666))
+        except FileExistsError:
+            continue
+        return tmp
+    raise FileExistsError(
+        f"atomic write of {target}: {_CREATE_ATTEMPTS} random temporary names beside it all exist"
+    )
 
 
 @contextmanager
 def atomic_path(path: PathLike, suffix: str = "") -> Iterator[Path]:
     """Yield a temporary path beside `path`; rename it onto `path` only if the block succeeds.
 
-    The result gets the permissions `open(path, "w")` would give it: an existing file's mode,
-    else 0o666 less the umask (mkstemp's 0o600 would hide shared artifacts from a team's
-    other users, and from DVC's shared cache).
+    The result gets the permissions `open(path, "w")` would leave: an existing file's
+    read/write/execute bits (not its set-id bits, which the kernel clears when a non-root
+    process writes a file), else those of a new file (0o666 less the umask).
     """
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
-    mode = _mode_for(target)
-    fd, tmp_name = tempfile.mkstemp(
-        prefix=f".{target.name}.", suffix=suffix + ".tmp", dir=target.parent
-    )
-    os.close(fd)
-    tmp = Path(tmp_name)
+    try:
+        existing_mode: int | None = stat.S_IMODE(target.stat().st_mode) & 0o777
+    except FileNotFoundError:
+        existing_mode = None
+    tmp = _create_beside(target, suffix)
     try:
         yield tmp
-        os.chmod(tmp, mode)
+        if existing_mode is not None:
+            os.chmod(tmp, existing_mode)
         os.replace(tmp, target)
     finally:
         if tmp.exists():
