@@ -30,6 +30,9 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--reference-demos", type=int, default=3)
     args = parser.parse_args()
+    for flag, value in (("--threads", args.threads), ("--reference-demos", args.reference_demos)):
+        if value < 1:
+            parser.error(f"{flag}: expected an integer >= 1, got {value}")
     _limit_threads(args.threads)
 
     import cv2

@@ -196,6 +196,8 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default="reports/benchmark_transformer")
     args = ap.parse_args()
+    if args.threads < 1:
+        ap.error(f"--threads: expected an integer >= 1, got {args.threads}")
     if args.quick:
         args.budget_default, args.budget_thesis = 30.0, 60.0
     torch.set_num_threads(args.threads)
