@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import stat
 from pathlib import Path
@@ -104,6 +105,22 @@ def test_atomic_writes_get_the_permissions_a_plain_open_would(tmp_path: Path, mo
     finally:
         os.umask(old)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["existing.json", "new.json"]
+
+
+def test_atomic_write_picks_another_temporary_name_when_one_is_taken(
+    tmp_path: Path, monkeypatch
+) -> None:
+    taken = tmp_path / ".r.json.aaaa.tmp"
+    taken.write_text("another writer's")
+    names = iter(["aaaa", "bbbb"])
+    monkeypatch.setattr(io.secrets, "token_hex", lambda n: next(names))
+    io.write_json({"a": 1}, tmp_path / "r.json")
+    assert json.loads((tmp_path / "r.json").read_text()) == {"a": 1}
+    assert taken.read_text() == "another writer's"  # O_EXCL: never opened, never removed
+    monkeypatch.setattr(io.secrets, "token_hex", lambda n: "aaaa")
+    with pytest.raises(FileExistsError, match=r"atomic write of .*r\.json: 100 random"):
+        io.write_json({"a": 2}, tmp_path / "r.json")
+    assert json.loads((tmp_path / "r.json").read_text()) == {"a": 1}
 
 
 def test_params_unknown_key_rejected(tmp_path: Path) -> None:
