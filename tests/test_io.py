@@ -85,7 +85,8 @@ def test_json_atomic_and_sorted(tmp_path: Path) -> None:
 
 def test_atomic_writes_get_the_permissions_a_plain_open_would(tmp_path: Path, monkeypatch) -> None:
     # mkstemp makes 0o600 files; an artifact must be as readable as open(path, "w") makes it
-    old = os.umask(0o027)
+    set_umask = os.umask  # the test's own, kept past the patch below
+    old = set_umask(0o027)
     try:
         # setting the process-wide umask, even briefly, races with other threads' writes
         monkeypatch.setattr(os, "umask", lambda mask: pytest.fail(f"os.umask({mask:#o}) called"))
@@ -101,9 +102,8 @@ def test_atomic_writes_get_the_permissions_a_plain_open_would(tmp_path: Path, mo
         existing.chmod(0o6754)
         io.write_json({"a": 3}, existing)
         assert stat.S_IMODE(existing.stat().st_mode) == 0o754
-        monkeypatch.undo()
     finally:
-        os.umask(old)
+        set_umask(old)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["existing.json", "new.json"]
 
 
