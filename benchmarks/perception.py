@@ -17,6 +17,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from tptraj.cli import positive_int  # argparse only: the thread limits below still come first
+
 
 def _limit_threads(n: int) -> None:
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -27,12 +29,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--raw", type=Path)
     parser.add_argument("--truth", type=Path)
-    parser.add_argument("--threads", type=int, default=2)
-    parser.add_argument("--reference-demos", type=int, default=3)
+    parser.add_argument("--threads", type=positive_int, default=2)
+    parser.add_argument("--reference-demos", type=positive_int, default=3)
     args = parser.parse_args()
-    for flag, value in (("--threads", args.threads), ("--reference-demos", args.reference_demos)):
-        if value < 1:
-            parser.error(f"{flag}: expected an integer >= 1, got {value}")
     _limit_threads(args.threads)
 
     import cv2

@@ -58,6 +58,7 @@ import torch
 
 from schemas.params.transformer import TransformerParams
 from tptraj import io
+from tptraj.cli import positive_int
 from tptraj.data import POSE, DemoSet
 from tptraj.models.transformer import TPTransformer, count_parameters
 from tptraj.models.transformer.policy import encode
@@ -192,12 +193,10 @@ def main() -> None:
     ap.add_argument("--budget-default", type=float, default=300.0)
     ap.add_argument("--budget-thesis", type=float, default=1800.0)
     ap.add_argument("--quick", action="store_true", help="30 s / 60 s budgets, a small set")
-    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--threads", type=positive_int, default=2)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default="reports/benchmark_transformer")
     args = ap.parse_args()
-    if args.threads < 1:
-        ap.error(f"--threads: expected an integer >= 1, got {args.threads}")
     if args.quick:
         args.budget_default, args.budget_thesis = 30.0, 60.0
     torch.set_num_threads(args.threads)

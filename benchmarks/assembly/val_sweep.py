@@ -44,6 +44,7 @@ import yaml
 from schemas.params.prep import AugmentParams
 from schemas.params.transformer import TransformerParams
 from tptraj import io
+from tptraj.cli import positive_int
 from tptraj.data import DemoSet
 from tptraj.geometry import axis_vector, ndq
 from tptraj.importers import scenes_frame
@@ -197,19 +198,15 @@ def main() -> None:
     ap.add_argument("overrides", nargs="*", help="key=value (aug.key=value for augment)")
     ap.add_argument(
         "--members",
-        type=int,
+        type=positive_int,
         default=1,
         help="train this many models (seeds 0..M-1) and score their mean prediction",
     )
     ap.add_argument(
-        "--threads", type=int, default=None, help="torch threads (default: train.threads)"
+        "--threads", type=positive_int, default=None, help="torch threads (default: train.threads)"
     )
     ap.add_argument("--log", default=str(HERE / "val_sweep.log"))
     args = ap.parse_args()
-    if args.members < 1:
-        ap.error(f"--members: expected an integer >= 1, got {args.members}")
-    if args.threads is not None and args.threads < 1:
-        ap.error(f"--threads: expected an integer >= 1, got {args.threads}")
     params = yaml.safe_load((HERE / "params.yaml").read_text())
     entry, aug_entry = dict(params["models"]["tp_transformer"]), dict(params["augment"])
     # the keys that are neither model nor augment fields, with their defaults
