@@ -14,8 +14,15 @@ from schemas.contract import validate_frame
 from schemas.demos import IndexRow, SceneRow, TrajectoryRow
 from schemas.params import SECTIONS
 from schemas.params.importer import AssemblyImportParams, ImportPosesParams
+from schemas.params.transformer import TransformerEnsembleParams
 from tptraj import io
-from tptraj.benchmark import aggregate, demo_scores, render_results, seed_params
+from tptraj.benchmark import (
+    aggregate,
+    demo_scores,
+    render_results,
+    seed_params,
+    transformer_entry,
+)
 from tptraj.importers import DatasetFormatError, import_assembly, manifest_roles, project_root
 from tptraj.models.protocol import get_model_class
 
@@ -260,6 +267,37 @@ def test_results_table_puts_ours_next_to_published():
     assert "re-anchors on the *true* gripper pose" in text and "open-loop" in text
 
 
+def test_results_table_names_only_the_counterparts_it_shows():
+    per_demo = pd.DataFrame(
+        [(m, "A", 1, "d", 10.0, 0.02) for m in ("tp_transformer_ensemble", "tpgmm")],
+        columns=["model", "task", "seed", "demo_id", "ade_mm", "ndq"],
+    )
+    results = {"models": aggregate(per_demo), "meta": {"seeds": [1]}}
+    text = render_results(results, PUBLISHED, "n15_v3t3", 15)
+    assert "`tp_transformer_ensemble` ↔ TP-Transformer, `tpgmm` ↔ TP-GMM." in text
+    assert "`tp_transformer` ↔" not in text and "`tppromp`" not in text
+
+
+def test_transformer_entry_finds_the_network_of_a_single_model_or_an_ensemble():
+    single: dict[str, Any] = {"ridge": {}, "tp_transformer": {"d_model": 16}}
+    assert transformer_entry(single) == ("tp_transformer", {"d_model": 16}, 1)
+    ensemble: dict[str, Any] = {
+        "ridge": {},
+        "tp_transformer_ensemble": {"members": 2, "model": {"d_model": 8}},
+    }
+    name, network, members = transformer_entry(ensemble)
+    assert (name, network, members) == ("tp_transformer_ensemble", {"d_model": 8}, 2)
+    network["max_epochs"] = 7  # the same object: k_sweep.py scales the epochs in place
+    assert ensemble["tp_transformer_ensemble"]["model"]["max_epochs"] == 7
+    # the schema's defaults where the entry leaves members and model out
+    default = TransformerEnsembleParams().members
+    assert transformer_entry({"tp_transformer_ensemble": {}})[1:] == ({}, default)
+    neither: dict[str, Any] = {"ridge": {}}
+    for models in (neither, {**single, **ensemble}):
+        with pytest.raises(ValueError, match="exactly one of"):
+            transformer_entry(models)
+
+
 # --- on the real dataset ------------------------------------------------------------------
 
 
@@ -457,10 +495,13 @@ def test_k_sweep_marks_rows_whose_transformer_settings_differ_from_the_committed
 
     unrecorded = {k: v for k, v in committed["meta"].items() if k != "models"}
     earlier = {"meta": unrecorded, "models": committed["models"]}
+    pair = {"tp_transformer_ensemble": {"members": 2, "model": {**entry, "max_epochs": 58}}}
+    paired = {"meta": {**committed["meta"], "models": pair}, "models": committed["models"]}
     rows = [(1, run(1, max_epochs=320, patience=320)), (2, run(2, d_model=64)), (5, earlier)]
-    text = sweep.render([*rows, (15, run(15))], 40)
+    text = sweep.render([*rows, (10, paired), (15, run(15))], 40)
     table = {line.split(" | ")[0].lstrip("| "): line for line in text.splitlines() if "|" in line}
     assert table["1"].endswith("| same |")  # the epochs are what the sweep scales
     assert table["2"].endswith("| differ: d_model=64 |")
     assert table["5"].endswith("| not recorded |")
+    assert table["10"].endswith("| differ: entry=tp_transformer_ensemble, members=2 |")
     assert table["15"].endswith("| same |")

@@ -14,11 +14,13 @@ from __future__ import annotations
 
 import copy
 import math
+from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
+from schemas.params.transformer import TransformerEnsembleParams
 from tptraj.geometry import ndq, quat_continuous, quat_normalise
 
 XYZ = ["x", "y", "z"]
@@ -51,6 +53,35 @@ def seed_params(bench: dict[str, Any], seed: int) -> dict[str, Any]:
     assembly["manifest"] = bench["benchmark"]["manifest"]
     imp["assembly"] = assembly
     return out
+
+
+# the entries that make a benchmark's TP-Transformer (a single network or a deep ensemble)
+TRANSFORMER_ENTRIES = ("tp_transformer", "tp_transformer_ensemble")
+
+
+def transformer_name(names: Iterable[str]) -> str:
+    """Which of `names` (a `models` section's entries, or a results table's models) is the
+    TP-Transformer: exactly one of TRANSFORMER_ENTRIES must be there."""
+    listed = sorted(names)
+    found = [name for name in TRANSFORMER_ENTRIES if name in listed]
+    if len(found) != 1:
+        raise ValueError(
+            f"models: expected exactly one of {list(TRANSFORMER_ENTRIES)}, got {listed}"
+        )
+    return found[0]
+
+
+def transformer_entry(models: dict[str, Any]) -> tuple[str, dict[str, Any], int]:
+    """The TP-Transformer of a `models` params section (plain YAML content): its entry name,
+    the dict of its network's fields (the entry itself, or an ensemble's `model`; the same
+    object, so that updating it updates `models`) and its number of members (1 for a single
+    network; an ensemble's `members`, its schema default where the entry leaves it out)."""
+    name = transformer_name(models)
+    entry = models[name]
+    if name == "tp_transformer":
+        return name, entry, 1
+    members = entry.get("members", TransformerEnsembleParams.model_fields["members"].default)
+    return name, entry.setdefault("model", {}), int(members)
 
 
 def demo_scores(
@@ -142,7 +173,12 @@ def aggregate(per_demo: pd.DataFrame) -> dict[str, Any]:
 # --- RESULTS.md -----------------------------------------------------------------------------
 
 # our model names -> the published method they correspond to
-PUBLISHED_NAME = {"tp_transformer": "TP-Transformer", "tppromp": "TP-ProMP", "tpgmm": "TP-GMM"}
+PUBLISHED_NAME = {
+    "tp_transformer": "TP-Transformer",
+    "tp_transformer_ensemble": "TP-Transformer",
+    "tppromp": "TP-ProMP",
+    "tpgmm": "TP-GMM",
+}
 
 
 def _fmt(stat: dict[str, Any] | None, digits: int) -> str:
@@ -227,7 +263,9 @@ def render_results(
     lines += [
         "",
         "Our counterparts of the published methods: "
-        + ", ".join(f"`{ours}` ↔ {theirs}" for ours, theirs in PUBLISHED_NAME.items())
+        + ", ".join(
+            f"`{ours}` ↔ {theirs}" for ours, theirs in PUBLISHED_NAME.items() if ours in models
+        )
         + ".",
         "Published values are mean ± std over 5 seeds as transcribed in the dataset's "
         "`published_results.json` (per-action NDQ is not reported upstream).",

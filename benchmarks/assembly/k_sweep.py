@@ -5,7 +5,8 @@
 Run from the project root, alone on the machine (two trainings on 2 cores slow each other
 ~8x), preferably in a clone: the per-seed `runs/` folders are shared by every K. For each K it
 sets `benchmark.manifest: n{K}_v3t3` and `benchmark.seeds` in params.yaml and scales the
-transformer's `max_epochs` / `warmup_epochs` (patience = max_epochs) so that every K gets as
+TP-Transformer's (an ensemble's: its members') `max_epochs` / `warmup_epochs` (patience =
+max_epochs) so that every K gets as
 many optimizer steps as the committed K = 15 entry: an epoch at K = 1 is 2 batches, at K = 15
 16, so a fixed epoch count would give K = 1 an eighth of the training. Then it runs
 `dvc repro benchmarks/assembly/dvc.yaml` and keeps `k_sweep/results_n{K}.json`.
@@ -31,7 +32,7 @@ import pandas as pd
 import yaml
 
 from tptraj import io
-from tptraj.benchmark import aggregate
+from tptraj.benchmark import aggregate, transformer_entry, transformer_name
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
@@ -55,10 +56,8 @@ def run_k(params: dict, k: int, seeds: list[int]) -> None:
     sweep = copy.deepcopy(params)
     sweep["benchmark"]["manifest"] = f"n{k}_v3t3"
     sweep["benchmark"]["seeds"] = seeds
-    entry = sweep["models"]["tp_transformer"]
-    epochs, warmup = scaled_epochs(
-        params["models"]["tp_transformer"], int(params["augment"]["copies"]), k
-    )
+    _, entry, _ = transformer_entry(sweep["models"])  # updated in place
+    epochs, warmup = scaled_epochs(entry, int(params["augment"]["copies"]), k)
     # patience = epochs: no early stop, so every K trains the same number of steps
     entry.update(zip(EPOCH_KEYS, (epochs, warmup, epochs), strict=True))
     (HERE / "params.yaml").write_text(yaml.safe_dump(sweep, sort_keys=False))
@@ -96,10 +95,15 @@ def on_seeds(results: dict, seeds: list[int]) -> dict:
 
 
 def transformer_settings(results: dict) -> dict | None:
-    """The run's tp_transformer entry without the keys the sweep scales per K (None: a run
-    from before make_results.py recorded the models' params)."""
-    entry = results["meta"].get("models", {}).get("tp_transformer")
-    return None if entry is None else {k: v for k, v in entry.items() if k not in EPOCH_KEYS}
+    """The run's TP-Transformer settings without the keys the sweep scales per K: its network's
+    fields, its entry name and members (None: a run from before make_results.py recorded the
+    models' params)."""
+    models = copy.deepcopy(results["meta"].get("models"))
+    if models is None:
+        return None
+    name, entry, members = transformer_entry(models)
+    settings = {k: v for k, v in entry.items() if k not in EPOCH_KEYS}
+    return {**settings, "entry": name, "members": members}
 
 
 def settings_note(settings: dict | None, reference: dict | None) -> str:
@@ -143,8 +147,9 @@ def render(rows: list[tuple[int, dict]], committed_epochs: int) -> str:
     for k, results in rows:
         res = results["models"]
         ade = {m: res[m]["overall"]["ade_mm"]["mean"] for m in models}
-        best_other = min(v for m, v in ade.items() if m != "tp_transformer")
-        edge = ade["tp_transformer"] - best_other
+        transformer = transformer_name(ade)
+        best_other = min(v for m, v in ade.items() if m != transformer)
+        edge = ade[transformer] - best_other
         seeds = ",".join(str(s) for s in results["meta"]["seeds"])
         row = [str(k), seeds, *(cell(res[m]["overall"]["ade_mm"]) for m in models)]
         note = settings_note(transformer_settings(results), reference)
@@ -189,7 +194,7 @@ def main() -> None:
     rows.append((15, committed))
     with io.atomic_open(OUT / "K_SWEEP.md", "w", encoding="utf-8", newline="") as handle:
         params = yaml.safe_load((HERE / "params.yaml").read_text())
-        handle.write(render(rows, int(params["models"]["tp_transformer"]["max_epochs"])))
+        handle.write(render(rows, int(transformer_entry(params["models"])[1]["max_epochs"])))
     print(f"k_sweep: wrote {OUT / 'K_SWEEP.md'}")
 
 

@@ -6,7 +6,7 @@ benchmark:
   manifest: n15_v3t3
   seeds: [9871, 9872, 9873, 9874, 9875]
   # must list exactly the entries of section `models` (evaluate scores every entry)
-  models: [mean, ridge, ridge_select, frame_mean, tpgmm, kmp, tppromp, tp_transformer]
+  models: [mean, ridge, ridge_select, frame_mean, tpgmm, kmp, tppromp, tp_transformer_ensemble]
   runs: runs
   results_json: results.json
   results_md: RESULTS.md
@@ -98,10 +98,16 @@ models:
   # the default preset's 64 / 256, better on each seed; 32 / 128: 18.3 on seed 9871);
   # attention_dropout 0 (13.33 mm against 13.84 on an Intel Xeon, better on each seed; the
   # residual, feed-forward and input dropouts stay at 0.1); one encoder and one decoder layer
-  # (13.08 mm against 13.32 for 2 + 2 over seeds 9871-9875, better on 4 of 5; ~2x faster)
-  tp_transformer: {preset: default, max_epochs: 40, batch_size: 32, warmup_epochs: 2, patience: 40,
-                   output: offset_from_mean, d_model: 128, d_ff: 512, attention_dropout: 0.0,
-                   n_encoder_layers: 1, n_decoder_layers: 1}
+  # (13.08 mm against 13.32 for 2 + 2 over seeds 9871-9875, better on 4 of 5; ~2x faster).
+  # The TP-Transformer is a deep ensemble of two such networks with decoder_stride 2, for about
+  # one stride-1 network's training: 12.78 / 12.91 mm (two pairs of training seeds) over seeds
+  # 9871-9875 against 13.08 for the single stride-1 network (13.25 its mean over 3 training
+  # seeds); 3 and 4 stride-2 members 12.65 / 12.67 (EXPERIMENTS.md, footnotes 30-31)
+  tp_transformer_ensemble:
+    members: 2
+    model: {preset: default, max_epochs: 40, batch_size: 32, warmup_epochs: 2, patience: 40,
+            output: offset_from_mean, d_model: 128, d_ff: 512, attention_dropout: 0.0,
+            n_encoder_layers: 1, n_decoder_layers: 1, decoder_stride: 2}
   tpgmm: {up_axis: z}
   kmp: {up_axis: z}
   tppromp: {up_axis: z}

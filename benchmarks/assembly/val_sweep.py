@@ -3,7 +3,8 @@
     python benchmarks/assembly/val_sweep.py NAME SEEDS [key=value ...]
 
 e.g. `... offset 9871,9872,9873 output=offset_from_mean aug.angle_max_deg=360`. Keys are
-fields of the `models.tp_transformer` entry, or of `augment` with an `aug.` prefix, or
+fields of the benchmark's TP-Transformer network (the `models.tp_transformer` entry, or
+`models.tp_transformer_ensemble.model`), or of `augment` with an `aug.` prefix, or
 `import.position_only_types=[bolt, nut]` (what `import_poses.assembly.position_only_types`
 does: those types' orientations become unknown), or `import.drop_objects=[action_0/bin1]`
 (those `<task>/<individual>` objects leave the scenes, on top of the import's own
@@ -18,8 +19,10 @@ on the train split, scores the validation demos only (the test demos are never r
 one JSON line per seed and appends a summary line to --log.
 
 `--members M` trains M models (training seeds 0..M-1) per data seed and scores their mean
-prediction. `--threads N` overrides `train.threads` (two runs at 1 thread each share 2
-cores; compare rows measured with the same thread count and CPU only).
+prediction (default: the entry's members, 1 for `tp_transformer`; the benchmark's ensemble
+draws its members' seeds from its own generator instead). `--threads N` overrides
+`train.threads` (two runs at 1 thread each share 2 cores; compare rows measured with the same
+thread count and CPU only).
 
 `val_sweep.log` holds this script's runs, one JSON line per experiment (some stopped once
 their first seeds had answered). The table of every experiment so far, these and the
@@ -44,6 +47,7 @@ import yaml
 from schemas.params.prep import AugmentParams
 from schemas.params.transformer import TransformerParams
 from tptraj import io
+from tptraj.benchmark import transformer_entry
 from tptraj.cli import positive_int
 from tptraj.data import DemoSet
 from tptraj.geometry import axis_vector, ndq
@@ -199,8 +203,9 @@ def main() -> None:
     ap.add_argument(
         "--members",
         type=positive_int,
-        default=1,
-        help="train this many models (seeds 0..M-1) and score their mean prediction",
+        default=None,
+        help="train this many models (seeds 0..M-1) and score their mean prediction "
+        "(default: the benchmark entry's members)",
     )
     ap.add_argument(
         "--threads", type=positive_int, default=None, help="torch threads (default: train.threads)"
@@ -208,7 +213,9 @@ def main() -> None:
     ap.add_argument("--log", default=str(HERE / "val_sweep.log"))
     args = ap.parse_args()
     params = yaml.safe_load((HERE / "params.yaml").read_text())
-    entry, aug_entry = dict(params["models"]["tp_transformer"]), dict(params["augment"])
+    _, network, entry_members = transformer_entry(params["models"])
+    entry, aug_entry = dict(network), dict(params["augment"])
+    n_members = entry_members if args.members is None else args.members
     # the keys that are neither model nor augment fields, with their defaults
     special: dict[str, Any] = {
         "import.position_only_types": [],
@@ -254,7 +261,7 @@ def main() -> None:
         val = normalised.split("val")
         started = time.perf_counter()
         predictions, members = [], []
-        for member in range(args.members):  # members differ only in their training seed
+        for member in range(n_members):  # members differ only in their training seed
             model = TPTransformer(model_params).fit(train, val, np.random.default_rng(member))
             best = min(model.history_, key=lambda h: float(h["val_ade_mm"] or np.inf))
             predictions.append(model.predict(val.without_trajectories()))
@@ -279,7 +286,7 @@ def main() -> None:
         print(json.dumps(rows[-1]), flush=True)
     summary = (
         f"{args.name}: val ADE {np.mean([r['val_ade_mm'] for r in rows]):.2f} mm over seeds "
-        f"{args.seeds}; overrides {args.overrides}; members {args.members}"
+        f"{args.seeds}; overrides {args.overrides}; members {n_members}"
     )
     print(summary)
     with open(args.log, "a", encoding="utf-8") as log:
