@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from tptraj.cli import positive_int
 from tptraj.prep.dtw import dtw, dtw_numpy
 
 GOAL_MS = 30.0
@@ -64,7 +65,7 @@ def best_ms(fn: Aligner, pairs: Pairs, repeats: int) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=7)
+    parser.add_argument("--repeats", type=positive_int, default=7)
     args = parser.parse_args()
     pairs = make_pairs()
     cells = sum(len(a) * len(b) for a, b in pairs)

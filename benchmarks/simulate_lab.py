@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from schemas.params.simulate import SimulateParams
+from tptraj.cli import positive_int
 from tptraj.sim.lab import simulate_lab, write_lab
 
 GOAL_S = 30.0
@@ -24,7 +25,7 @@ GOAL_S = 30.0
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=2)
+    parser.add_argument("--repeats", type=positive_int, default=2)
     args = parser.parse_args()
     params = SimulateParams()
     gen, write = [], []

@@ -17,11 +17,14 @@ ROOT = Path(__file__).resolve().parents[1]
         ("perception.py", "--threads"),
         ("perception.py", "--reference-demos"),
         ("transformer.py", "--threads"),
+        ("dtw.py", "--repeats"),
+        ("simulate_lab.py", "--repeats"),
     ],
 )
 def test_counts_below_one_are_refused_before_any_work(script: str, flag: str) -> None:
     # before: --threads 0 reached torch / OpenCV, and --reference-demos 0 timed a reference of
-    # no work, so the printed speed-up ratios were 0, instead of a usage error
+    # no work, so the printed speed-up ratios were 0, instead of a usage error; --repeats 0
+    # ended in min() of an empty list (simulate_lab.py) or timed nothing (dtw.py)
     done = subprocess.run(
         [sys.executable, str(ROOT / "benchmarks" / script), flag, "0"],
         capture_output=True,
