@@ -10,20 +10,21 @@ left when timing is forgiven); and, while the gripper moves, the error's compone
 across the direction of motion. Means over the 3 sub-tasks of the per-task means over test
 demos, then over seeds (the protocol's order). Reporting only: nothing here is tuned on it.
 
-Measured 2026-12-15 on the committed K = 15 run (5 seeds, d_model 128, 1 + 1 layers), in mm
-(earlier transformers: 2 + 2 layers with `modeling.dropout` 14.0 / 7.5 / 14.6 / 7.6; with
+Measured 2026-12-15 on the committed K = 15 run (5 seeds; the transformer an ensemble of two
+d_model-128, 1 + 1-layer, stride-2 networks), in mm (earlier transformers: one stride-1 network
+13.5 / 7.4 / 13.8 / 7.4; 2 + 2 layers with `modeling.dropout` 14.0 / 7.5 / 14.6 / 7.6; with
 torch's dropout 13.4 / 7.1 / 14.1 / 7.4):
 
-| model          | ADE  | path | along-track | cross-track |
-|----------------|------|------|-------------|-------------|
-| ridge_select   | 12.5 | 5.6  | 14.3        | 5.6         |
-| tp_transformer | 13.5 | 7.4  | 13.8        | 7.4         |
-| ridge          | 13.8 | 6.3  | 15.6        | 6.5         |
-| tpgmm          | 28.2 | 14.4 | 28.4        | 20.9        |
-| tppromp        | 30.8 | 16.8 | 27.9        | 21.3        |
-| kmp            | 35.1 | 16.4 | 35.2        | 26.0        |
-| frame_mean     | 49.9 | 30.9 | 32.2        | 41.1        |
-| mean           | 66.0 | 36.7 | 35.0        | 48.2        |
+| model                   | ADE  | path | along-track | cross-track |
+|-------------------------|------|------|-------------|-------------|
+| ridge_select            | 12.5 | 5.6  | 14.3        | 5.6         |
+| tp_transformer_ensemble | 13.3 | 7.2  | 13.9        | 7.1         |
+| ridge                   | 13.8 | 6.3  | 15.6        | 6.5         |
+| tpgmm                   | 28.2 | 14.4 | 28.4        | 20.9        |
+| tppromp                 | 30.8 | 16.8 | 27.9        | 21.3        |
+| kmp                     | 35.1 | 16.4 | 35.2        | 26.0        |
+| frame_mean              | 49.9 | 30.9 | 32.2        | 41.1        |
+| mean                    | 66.0 | 36.7 | 35.0        | 48.2        |
 
 The ADE column reproduces RESULTS.md. For the three best models, about half of the error or
 more is timing: their predicted points lie 5.5–7.5 mm from the true path, but while the gripper
