@@ -6,9 +6,9 @@ Run from the project root, alone on the machine (two trainings on 2 cores slow e
 ~8x), preferably in a clone: the per-seed `runs/` folders are shared by every K. For each K it
 sets `benchmark.manifest: n{K}_v3t3` and `benchmark.seeds` in params.yaml and scales the
 TP-Transformer's (an ensemble's: its members') `max_epochs` / `warmup_epochs` (patience =
-max_epochs) so that every K gets as
-many optimizer steps as the committed K = 15 entry: an epoch at K = 1 is 2 batches, at K = 15
-16, so a fixed epoch count would give K = 1 an eighth of the training. Then it runs
+max_epochs) so that every K gets as many optimizer steps as the committed K = 15 entry: an
+epoch at K = 1 is 2 batches, at K = 15 16, so a fixed epoch count would give K = 1 an eighth
+of the training. Then it runs
 `dvc repro benchmarks/assembly/dvc.yaml` and keeps `k_sweep/results_n{K}.json`.
 params.yaml, dvc.lock, results.json and RESULTS.md are restored afterwards (also on failure),
 so the committed K = 15 results stay; the next `dvc repro` recomputes what the sweep replaced.
