@@ -8,10 +8,10 @@ sets `benchmark.manifest: n{K}_v3t3` and `benchmark.seeds` in params.yaml and sc
 TP-Transformer's (an ensemble's: its members') `max_epochs` / `warmup_epochs` (patience =
 max_epochs) so that every K gets as many optimizer steps as the committed K = 15 entry: an
 epoch at K = 1 is 2 batches, at K = 15 16, so a fixed epoch count would give K = 1 an eighth
-of the training. Then it runs
-`dvc repro benchmarks/assembly/dvc.yaml` and keeps `k_sweep/results_n{K}.json`.
-params.yaml, dvc.lock, results.json and RESULTS.md are restored afterwards (also on failure),
-so the committed K = 15 results stay; the next `dvc repro` recomputes what the sweep replaced.
+of the training. Then it runs `dvc repro benchmarks/assembly/dvc.yaml` and keeps
+`k_sweep/results_n{K}.json`. params.yaml, dvc.lock, results.json and RESULTS.md are restored
+afterwards (also on failure), so the committed K = 15 results stay; the next `dvc repro`
+recomputes what the sweep replaced.
 
 Finally (and alone with --collect-only) it writes `k_sweep/K_SWEEP.md` from every
 `k_sweep/results_n*.json` plus the committed K = 15 `results.json`.
