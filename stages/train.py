@@ -18,9 +18,8 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from pydantic import ValidationError
-
 from dvclive import Live
+
 from schemas.params.base import PathsParams
 from schemas.params.train import TrainParams
 from tptraj import io
@@ -36,17 +35,7 @@ def main(argv: list[str]) -> None:
     paths = io.load_params("paths", PathsParams)
     params = io.load_params("train", TrainParams)
     model_class = get_model_class(name)
-    models = io.read_params_file().get("models") or {}
-    if name not in models:
-        raise KeyError(f"params.yaml: models.{name} is missing (known: {sorted(models)})")
-    try:
-        config = model_class.config_class.model_validate(models[name] or {})
-    except ValidationError as err:
-        first = err.errors()[0]
-        raise ValueError(
-            f"params.yaml: models.{name}.{'.'.join(map(str, first['loc']))}: "
-            f"{first['msg']} (got {first.get('input')!r})"
-        ) from err
+    config = io.load_params(f"models.{name}", model_class.config_class)
 
     stats = NormStats.from_json(io.read_json(Path(paths.normalised) / "stats.json"))
     normalised = DemoSet.read(paths.normalised, stats)

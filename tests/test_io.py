@@ -131,3 +131,22 @@ def test_params_unknown_key_rejected(tmp_path: Path) -> None:
     path.write_text(yaml.safe_dump({"scene": {"up_axis": "w"}}))
     with pytest.raises(ValueError, match=r"params 'scene.up_axis'"):
         io.load_params("scene", SceneParams, path)
+
+
+def test_params_entry_of_a_section(tmp_path: Path) -> None:
+    # "models.<name>" as the train stage reads a model's config: an empty entry is its defaults
+    path = tmp_path / "params.yaml"
+    path.write_text("models:\n  lab: {up_axis: z}\n  empty:\n  bad: {up_axis: w}\n")
+    assert io.load_params("models.lab", SceneParams, path).up_axis == "z"
+    assert io.load_params("models.empty", SceneParams, path) == SceneParams()
+    with pytest.raises(ValueError, match=r"params 'models.bad.up_axis'"):
+        io.load_params("models.bad", SceneParams, path)
+    with pytest.raises(
+        KeyError, match=r"'models.other' is missing \(known: \['bad', 'empty', 'lab'\]\)"
+    ):
+        io.load_params("models.other", SceneParams, path)
+    with pytest.raises(KeyError, match=r"params section 'scene' is missing"):
+        io.load_params("scene.up_axis", SceneParams, path)
+    path.write_text("models:\n")
+    with pytest.raises(KeyError, match=r"'models.lab' is missing \(known: \[\]\)"):
+        io.load_params("models.lab", SceneParams, path)

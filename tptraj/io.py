@@ -11,7 +11,6 @@ from __future__ import annotations
 import json
 import os
 import secrets
-import stat
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -70,7 +69,7 @@ def atomic_path(path: PathLike, suffix: str = "") -> Iterator[Path]:
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
     try:
-        existing_mode: int | None = stat.S_IMODE(target.stat().st_mode) & 0o777
+        existing_mode: int | None = target.stat().st_mode & 0o777
     except FileNotFoundError:
         existing_mode = None
     tmp = _create_beside(target, suffix)
@@ -176,12 +175,20 @@ def read_params_file(path: PathLike = "params.yaml") -> dict[str, Any]:
 
 
 def load_params(section: str, model: type[P], path: PathLike = "params.yaml") -> P:
-    """Validate one params section; unknown keys and bad values name the section and key."""
-    data = read_params_file(path)
-    if section not in data:
-        raise KeyError(f"{path}: params section '{section}' is missing")
+    """Validate one params section, or one entry of a section (`"models.ridge"`; an empty entry,
+    `ridge:`, means every default); unknown keys and bad values name the section and key."""
+    data: Any = read_params_file(path)
+    keys = section.split(".")
+    for depth, key in enumerate(keys):
+        if not isinstance(data, dict) or key not in data:
+            where = ".".join(keys[: depth + 1])
+            known = sorted(data) if isinstance(data, dict) else []
+            raise KeyError(f"{path}: params section '{where}' is missing (known: {known})")
+        data = data[key]
+    if data is None and len(keys) > 1:
+        data = {}
     try:
-        return model.model_validate(data[section])
+        return model.model_validate(data)
     except ValidationError as err:
         first = err.errors()[0]
         loc = ".".join(str(p) for p in first["loc"])
