@@ -150,3 +150,6 @@ def test_params_entry_of_a_section(tmp_path: Path) -> None:
     path.write_text("models:\n")
     with pytest.raises(KeyError, match=r"'models.lab' is missing \(known: \[\]\)"):
         io.load_params("models.lab", SceneParams, path)
+    path.write_text("models:\n  2: {}\n  lab: {}\n")  # an int key beside str ones
+    with pytest.raises(KeyError, match=r"'models.x' is missing \(known: \['2', 'lab'\]\)"):
+        io.load_params("models.x", SceneParams, path)

@@ -182,7 +182,8 @@ def load_params(section: str, model: type[P], path: PathLike = "params.yaml") ->
     for depth, key in enumerate(keys):
         if not isinstance(data, dict) or key not in data:
             where = ".".join(keys[: depth + 1])
-            known = sorted(data) if isinstance(data, dict) else []
+            # str(): YAML may mix int and str keys, which sorted() alone cannot order
+            known = sorted(map(str, data)) if isinstance(data, dict) else []
             raise KeyError(f"{path}: params section '{where}' is missing (known: {known})")
         data = data[key]
     if data is None and len(keys) > 1:
