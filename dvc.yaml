@@ -2,13 +2,13 @@ stages:
   simulate:
     cmd: python -m stages.simulate
     deps:
+      - stages/__init__.py
       - stages/simulate.py
       - tptraj/sim
       - tptraj/geometry.py
       - tptraj/io.py
       - tptraj/opencv_json.py
-      - schemas/truth.py
-      - schemas/params/simulate.py
+      - schemas
     params:
       - simulate
       - scene.up_axis
@@ -24,10 +24,13 @@ stages:
   triangulate:
     cmd: python -m stages.triangulate
     deps:
+      - stages/__init__.py
       - stages/triangulate.py
       - tptraj/perception
+      - tptraj/geometry.py
+      - tptraj/io.py
       - tptraj/opencv_json.py
-      - schemas/markers.py
+      - schemas
       - ${paths.raw}
     params:
       - triangulate
@@ -39,10 +42,13 @@ stages:
   fit_poses:
     cmd: python -m stages.fit_poses
     deps:
+      - stages/__init__.py
       - stages/fit_poses.py
       - tptraj/perception
       - tptraj/geometry.py
-      - schemas/demos.py
+      - tptraj/io.py
+      - tptraj/opencv_json.py
+      - schemas
       - ${paths.markers}
       - ${paths.raw}
     params:
@@ -55,12 +61,13 @@ stages:
   filter:
     cmd: python -m stages.filter
     deps:
+      - stages/__init__.py
       - stages/filter.py
       - tptraj/prep/outliers.py
+      - tptraj/prep/normalise.py
       - tptraj/data.py
-      - schemas/demos.py
-      - schemas/params/prep.py
-      - schemas/prep_reports.py
+      - tptraj/io.py
+      - schemas
       - ${paths.demos}
       # perception's flagged demos; the filter treats a missing file as "none flagged"
       - ${paths.reports}/perception.json
@@ -74,13 +81,15 @@ stages:
   align:
     cmd: python -m stages.align
     deps:
+      - stages/__init__.py
       - stages/align.py
       - tptraj/prep/align.py
       - tptraj/prep/dtw.py
+      - tptraj/prep/normalise.py
       - tptraj/geometry.py
       - tptraj/data.py
-      - schemas/params/prep.py
-      - schemas/prep_reports.py
+      - tptraj/io.py
+      - schemas
       - ${paths.filtered}
     params:
       - align
@@ -92,11 +101,12 @@ stages:
   normalise:
     cmd: python -m stages.normalise
     deps:
+      - stages/__init__.py
       - stages/normalise.py
       - tptraj/prep/normalise.py
       - tptraj/data.py
-      - schemas/params/prep.py
-      - schemas/prep_reports.py
+      - tptraj/io.py
+      - schemas
       - ${paths.aligned}
     params:
       - normalise
@@ -105,12 +115,14 @@ stages:
   augment:
     cmd: python -m stages.augment
     deps:
+      - stages/__init__.py
       - stages/augment.py
       - tptraj/prep/augment.py
+      - tptraj/prep/normalise.py
       - tptraj/geometry.py
       - tptraj/data.py
-      - schemas/params/prep.py
-      - schemas/prep_reports.py
+      - tptraj/io.py
+      - schemas
       - ${paths.normalised}
     params:
       - augment
@@ -126,11 +138,13 @@ stages:
     do:
       cmd: python -m stages.train ${key}
       deps:
+        - stages/__init__.py
         - stages/train.py
         - tptraj/models
+        - tptraj/prep/normalise.py
         - tptraj/data.py
         - tptraj/geometry.py
-        - tptraj/prep/normalise.py
+        - tptraj/io.py
         - schemas
         - ${paths.normalised}
         - ${paths.augmented}
@@ -154,12 +168,15 @@ stages:
     # the request); scored against the DTW-aligned world-unit trajectories
     cmd: python -m stages.evaluate
     deps:
+      - stages/__init__.py
       - stages/evaluate.py
       - tptraj/metrics.py
       - tptraj/plots.py
       - tptraj/models
+      - tptraj/prep/normalise.py
       - tptraj/data.py
       - tptraj/geometry.py
+      - tptraj/io.py
       - schemas
       - ${paths.models}
       - ${paths.normalised}

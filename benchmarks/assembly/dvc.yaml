@@ -11,6 +11,9 @@ stages:
       deps:
         - seed_params.py
         - ../../tptraj/benchmark.py
+        - ../../tptraj/geometry.py
+        - ../../tptraj/io.py
+        - ../../schemas
       params: [benchmark, paths, scene, import_poses, filter, align, normalise, augment, train,
                evaluate, models]
       outs:
@@ -24,8 +27,12 @@ stages:
       cmd: python -m stages.import_poses
       deps:
         - ../../../../${import_poses.source}
+        - ../../../../stages/__init__.py
         - ../../../../stages/import_poses.py
         - ../../../../tptraj/importers.py
+        - ../../../../tptraj/geometry.py
+        - ../../../../tptraj/io.py
+        - ../../../../schemas
       params: [import_poses, paths.demos, paths.reports]
       outs:
         - ${paths.demos}
@@ -38,8 +45,13 @@ stages:
       cmd: python -m stages.filter
       deps:
         - ${paths.demos}
+        - ../../../../stages/__init__.py
         - ../../../../stages/filter.py
         - ../../../../tptraj/prep/outliers.py
+        - ../../../../tptraj/prep/normalise.py
+        - ../../../../tptraj/data.py
+        - ../../../../tptraj/io.py
+        - ../../../../schemas
       params: [filter, paths.demos, paths.filtered, paths.reports]
       outs:
         - ${paths.filtered}
@@ -52,8 +64,15 @@ stages:
       cmd: python -m stages.align
       deps:
         - ${paths.filtered}
+        - ../../../../stages/__init__.py
         - ../../../../stages/align.py
         - ../../../../tptraj/prep/align.py
+        - ../../../../tptraj/prep/dtw.py
+        - ../../../../tptraj/prep/normalise.py
+        - ../../../../tptraj/geometry.py
+        - ../../../../tptraj/data.py
+        - ../../../../tptraj/io.py
+        - ../../../../schemas
       params: [align, paths.filtered, paths.aligned, paths.reports]
       outs:
         - ${paths.aligned}
@@ -66,8 +85,12 @@ stages:
       cmd: python -m stages.normalise
       deps:
         - ${paths.aligned}
+        - ../../../../stages/__init__.py
         - ../../../../stages/normalise.py
         - ../../../../tptraj/prep/normalise.py
+        - ../../../../tptraj/data.py
+        - ../../../../tptraj/io.py
+        - ../../../../schemas
       params: [normalise, paths.aligned, paths.normalised]
       outs:
         - ${paths.normalised}
@@ -79,8 +102,14 @@ stages:
       cmd: python -m stages.augment
       deps:
         - ${paths.normalised}
+        - ../../../../stages/__init__.py
         - ../../../../stages/augment.py
         - ../../../../tptraj/prep/augment.py
+        - ../../../../tptraj/prep/normalise.py
+        - ../../../../tptraj/geometry.py
+        - ../../../../tptraj/data.py
+        - ../../../../tptraj/io.py
+        - ../../../../schemas
       params: [augment, scene, paths.normalised, paths.augmented]
       outs:
         - ${paths.augmented}
@@ -94,8 +123,14 @@ stages:
     deps:
       - ${paths.normalised}
       - ${paths.augmented}
+      - ../../../../stages/__init__.py
       - ../../../../stages/train.py
       - ../../../../tptraj/models
+      - ../../../../tptraj/prep/normalise.py
+      - ../../../../tptraj/data.py
+      - ../../../../tptraj/geometry.py
+      - ../../../../tptraj/io.py
+      - ../../../../schemas
     params:
       - train
       - models.${item.model}
@@ -119,8 +154,16 @@ stages:
         - ${paths.normalised}
         - ${paths.aligned}
         - ${paths.models}
+        - ../../../../stages/__init__.py
         - ../../../../stages/evaluate.py
         - ../../../../tptraj/metrics.py
+        - ../../../../tptraj/plots.py
+        - ../../../../tptraj/models
+        - ../../../../tptraj/prep/normalise.py
+        - ../../../../tptraj/data.py
+        - ../../../../tptraj/geometry.py
+        - ../../../../tptraj/io.py
+        - ../../../../schemas
       params: [evaluate, models, paths.normalised, paths.aligned, paths.models, paths.eval]
       outs:
         - ${paths.eval}
@@ -135,6 +178,12 @@ stages:
         - ${paths.models}
         - ../../score.py
         - ../../../../tptraj/benchmark.py
+        - ../../../../tptraj/models
+        - ../../../../tptraj/prep/normalise.py
+        - ../../../../tptraj/data.py
+        - ../../../../tptraj/geometry.py
+        - ../../../../tptraj/io.py
+        - ../../../../schemas
       params: [benchmark.models, import_poses.assembly, paths.demos, paths.models,
                paths.reports]
       outs:
@@ -147,6 +196,10 @@ stages:
       - ${benchmark.runs}
       - make_results.py
       - ../../tptraj/benchmark.py
+      - ../../tptraj/importers.py
+      - ../../tptraj/geometry.py
+      - ../../tptraj/io.py
+      - ../../schemas
       - ../../${import_poses.source}/published_results.json
       - ../../${import_poses.source}/splits.json
     params: [benchmark, import_poses.source, paths.reports, models]
