@@ -45,6 +45,8 @@ stages:
       - stages/__init__.py
       - stages/fit_poses.py
       - tptraj/perception
+      - tptraj/data.py
+      - tptraj/prep/normalise.py
       - tptraj/geometry.py
       - tptraj/io.py
       - tptraj/opencv_json.py
@@ -151,6 +153,7 @@ stages:
       params:
         - train
         - models.${key}
+        - scene.up_axis
       outs:
         - ${paths.models}/${key}
         - ${paths.models}/checkpoints/${key}:

@@ -99,6 +99,10 @@ triangulate:
 # Template fitting, initial object poses, gripper gaps; schemas/params/perception.py FitPosesParams.
 fit_poses:
   rate_hz: 12.5
+  # tracker rows -> camera frames: auto = by timestamp when the rows drift more than half a frame
+  # from k / rate_hz (the lab's LabVIEW logs run at 8-20 Hz), else row k is frame k
+  tracker_clock: auto
+  clock_tolerance_frames: 0.5
   min_collinearity_ratio: 0.05
   loo_rms_drop: 0.5
   loo_min_rms_mm: 1.0

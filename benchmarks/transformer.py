@@ -57,6 +57,7 @@ import pandas as pd
 import torch
 
 from schemas.params.transformer import TransformerParams
+from schemas.prep_reports import StatsFile
 from tptraj import io
 from tptraj.cli import positive_int
 from tptraj.data import POSE, DemoSet
@@ -68,7 +69,7 @@ from tptraj.prep.normalise import NormStats, fit_stats
 def load_data(args: argparse.Namespace) -> tuple[DemoSet, DemoSet, str]:
     norm, aug = Path(args.normalised), Path(args.augmented)
     if (norm / "stats.json").exists():
-        stats = NormStats.from_json(io.read_json(norm / "stats.json"))
+        stats = NormStats.from_record(io.read_record(norm / "stats.json", StatsFile))
         normalised = DemoSet.read(norm, stats)
         train = (
             DemoSet.read(aug, stats).split("train")

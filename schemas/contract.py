@@ -30,6 +30,13 @@ class ContractError(ValueError):
     """An artifact does not satisfy its schema. The message names artifact, column, row, value."""
 
 
+class JsonRecord(BaseModel):
+    """Base of a JSON artifact's model (reports, stats, run records, metrics): an unknown key,
+    NaN or inf is an error; `tptraj.io.write_record` / `read_record` validate through it."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+
+
 class ArtifactRow(BaseModel):
     """Base for one row of a Parquet artifact.
 

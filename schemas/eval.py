@@ -1,4 +1,5 @@
-"""Artifacts of `evaluate`: every model's predicted trajectory for every test demo (world mm)."""
+"""Artifacts of `evaluate`: every model's predicted trajectory for every test demo (world mm),
+the scores (`eval/metrics.json`, tptraj.metrics) and `eval/ade.csv`."""
 
 from __future__ import annotations
 
@@ -6,7 +7,7 @@ from typing import ClassVar
 
 from pydantic import Field
 
-from schemas.contract import ArtifactRow
+from schemas.contract import ArtifactRow, JsonRecord
 from schemas.demos import TrajectoryRow
 
 
@@ -30,3 +31,31 @@ class AdeRow(ArtifactRow):
     task: str = Field(min_length=1)
     ade_mm: float = Field(ge=0)
     ade_mm_std: float = Field(ge=0)
+
+
+class ScoreSummary(JsonRecord):
+    """Scores over a set of test demos: means (and the ADE's std, ddof 0) over the demos."""
+
+    n_demos: int = Field(ge=1)
+    ade_mm: float = Field(ge=0)
+    ade_mm_std: float = Field(ge=0)
+    start_mm: float = Field(ge=0)
+    end_mm: float = Field(ge=0)
+    ndq: float | None = Field(ge=0)  # None: no demo with a known gripper orientation
+
+
+class TaskScores(ScoreSummary):
+    fit_s: float | None = Field(ge=0)  # None: the model's run record has no time for it
+
+
+class ModelScores(JsonRecord):
+    all: ScoreSummary
+    tasks: dict[str, TaskScores]
+    fit_s: float | None = Field(ge=0)
+    infer_ms_per_traj: float = Field(ge=0)
+
+
+class MetricsFile(JsonRecord):
+    """`eval/metrics.json`: per model of params `models`, over all test demos and per task."""
+
+    models: dict[str, ModelScores]

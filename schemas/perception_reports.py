@@ -6,16 +6,14 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
-
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+from schemas.contract import JsonRecord
 
 
-class PointCounts(_Strict):
+class PointCounts(JsonRecord):
     """Keypoints per (frame, individual, bodypart) by outcome (tptraj.perception.triangulate)."""
 
     ok: int = Field(ge=0)
@@ -28,7 +26,7 @@ class PointCounts(_Strict):
     reprojection: int = Field(ge=0)
 
 
-class NormalisedCounts(_Strict):
+class NormalisedCounts(JsonRecord):
     """DLC entries turned into missing, by quirk (tptraj.perception.dlc)."""
 
     nan_xy: int = Field(ge=0)
@@ -38,7 +36,7 @@ class NormalisedCounts(_Strict):
     below_cutoff: int = Field(ge=0)
 
 
-class TriangulateDemo(_Strict):
+class TriangulateDemo(JsonRecord):
     frames: int = Field(ge=0)
     frames_truncated: int = Field(ge=0)
     points: PointCounts
@@ -49,20 +47,20 @@ class TriangulateDemo(_Strict):
     pooled_individuals: dict[str, list[str]] = Field(default_factory=dict)
 
 
-class TriangulateReport(_Strict):
+class TriangulateReport(JsonRecord):
     demos: dict[str, TriangulateDemo]
     totals: PointCounts
     params: dict[str, Any]
 
 
-class FrameRejections(_Strict):
+class FrameRejections(JsonRecord):
     too_few_markers: int = Field(ge=0)
     degenerate: int = Field(ge=0)
     high_rms: int = Field(ge=0)
     pose_outlier: int = Field(default=0, ge=0)
 
 
-class ObjectReport(_Strict):
+class ObjectReport(JsonRecord):
     frames_total: int = Field(ge=0)
     frames_fitted: int = Field(ge=0)
     rejections: FrameRejections
@@ -77,34 +75,49 @@ class ObjectReport(_Strict):
     position_spread_mm: float | None = Field(default=None, ge=0)
 
 
-class Gap(_Strict):
+class Gap(JsonRecord):
     start: int = Field(ge=0)
     length: int = Field(ge=1)
 
 
-class GripperReport(_Strict):
+class TrackerClock(JsonRecord):
+    """How tracker rows became camera frames (tptraj.perception.poses.tracker_clock)."""
+
+    clock: Literal["rows", "timestamps"]
+    file_rows: int = Field(ge=0)
+    frames: int = Field(ge=0)
+    # largest |time_k − time_0 − k / rate_hz| over the rows (None: the file has no timestamps)
+    max_row_offset_s: float | None = Field(default=None, ge=0)
+
+
+class GripperReport(JsonRecord):
+    # rows, valid_rows and high_error_rows count the tracker file's rows, the gaps count camera
+    # frames (the same where clock.clock is "rows")
     rows: int = Field(ge=0)
+    clock: TrackerClock | None = None
+    # camera frames with triangulated markers after the tracker's last frame (not used)
+    camera_frames_beyond: int = Field(default=0, ge=0)
     valid_rows: int = Field(ge=0)
     high_error_rows: int = Field(ge=0)
     gaps: int = Field(default=0, ge=0)
     gap_rows: int = Field(default=0, ge=0)
     longest_gap: int = Field(default=0, ge=0)
-    long_gaps: list[Gap] = []
+    long_gaps: list[Gap] = Field(default_factory=list)
 
 
-class DemoReport(_Strict):
+class DemoReport(JsonRecord):
     objects: dict[str, ObjectReport]
     gripper: GripperReport
-    unused_individuals: list[str] = []
+    unused_individuals: list[str] = Field(default_factory=list)
 
 
-class DemoIssue(_Strict):
+class DemoIssue(JsonRecord):
     demo_id: str
     reason: str
     detail: str = ""
 
 
-class PerceptionReport(_Strict):
+class PerceptionReport(JsonRecord):
     demos: dict[str, DemoReport]
     flagged: list[DemoIssue]
     dropped: list[DemoIssue]

@@ -5,17 +5,14 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
 
-
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
-
+from schemas.contract import JsonRecord
 
 FilterReason = Literal["too_short", "flagged_upstream", "outlier"]
 
 
-class FilterDrop(_Strict):
+class FilterDrop(JsonRecord):
     demo_id: str
     task: str
     reason: FilterReason
@@ -29,13 +26,13 @@ class FilterDrop(_Strict):
     max_abs_z: float | None = None
 
 
-class SplitCounts(_Strict):
+class SplitCounts(JsonRecord):
     train: int = Field(ge=0)
     val: int = Field(ge=0)
     test: int = Field(ge=0)
 
 
-class FilterTask(_Strict):
+class FilterTask(JsonRecord):
     n_input: int = Field(ge=0)
     n_kept: int = Field(ge=0)
     n_passes: int = Field(ge=0)
@@ -43,7 +40,7 @@ class FilterTask(_Strict):
     splits: SplitCounts
 
 
-class FilterReport(_Strict):
+class FilterReport(JsonRecord):
     n_input: int = Field(ge=0)
     n_kept: int = Field(ge=0)
     n_dropped: int = Field(ge=0)
@@ -73,7 +70,7 @@ class FilterReport(_Strict):
         return self
 
 
-class AlignTask(_Strict):
+class AlignTask(JsonRecord):
     reference: str
     n_steps: int = Field(ge=1)
     n_input: int = Field(ge=0)
@@ -81,7 +78,7 @@ class AlignTask(_Strict):
     n_dropped: int = Field(ge=0)
 
 
-class AlignDemo(_Strict):
+class AlignDemo(JsonRecord):
     demo_id: str
     task: str
     split: str
@@ -94,7 +91,7 @@ class AlignDemo(_Strict):
     frac_straight_moves: float = Field(ge=0, le=1)
 
 
-class AlignDrop(_Strict):
+class AlignDrop(JsonRecord):
     demo_id: str
     task: str
     n_steps: int
@@ -104,7 +101,7 @@ class AlignDrop(_Strict):
     reason: str
 
 
-class AlignReport(_Strict):
+class AlignReport(JsonRecord):
     n_input: int = Field(ge=0)
     n_aligned: int = Field(ge=0)
     n_dropped: int = Field(ge=0)
@@ -131,7 +128,7 @@ class AlignReport(_Strict):
         return self
 
 
-class StatsFile(_Strict):
+class StatsFile(JsonRecord):
     """data/normalised/stats.json (tptraj.prep.normalise.NormStats.to_json)."""
 
     mean: list[float] = Field(min_length=3, max_length=3)

@@ -18,9 +18,11 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from schemas.contract import validate_frame
-from schemas.eval import AdeRow, PredictionRow
+from schemas.eval import AdeRow, MetricsFile, PredictionRow
 from schemas.params.base import PathsParams
 from schemas.params.evaluate import EvaluateParams
+from schemas.prep_reports import StatsFile
+from schemas.runs import RunRecord
 from tptraj import io
 from tptraj.data import DemoSet
 from tptraj.metrics import ade_table, evaluate_models, scoreboard
@@ -31,9 +33,10 @@ from tptraj.prep.normalise import NormStats
 
 def fit_times(models_dir: Path, name: str) -> dict[str, Any]:
     run = models_dir / "checkpoints" / name / "run.json"
-    record = io.read_json(run) if run.exists() else {}
-    total = float(record["fit_s"]) if "fit_s" in record else None
-    return {"total": total, "tasks": dict(record.get("task_fit_s") or {})}
+    if not run.exists():  # a model saved by other means than train@<name>: no times
+        return {"total": None, "tasks": {}}
+    record = io.read_record(run, RunRecord)
+    return {"total": record.fit_s, "tasks": dict(record.task_fit_s)}
 
 
 def main() -> None:
@@ -54,7 +57,7 @@ def main() -> None:
         models[name] = get_model_class(name).load(directory)
         times[name] = fit_times(models_dir, name)
 
-    stats = NormStats.from_json(io.read_json(Path(paths.normalised) / "stats.json"))
+    stats = NormStats.from_record(io.read_record(Path(paths.normalised) / "stats.json", StatsFile))
     request = DemoSet.read(paths.normalised, stats, with_trajectories=False).split("test")
     if len(request) == 0:
         raise ValueError(f"{paths.normalised}/index.parquet: no demo has split 'test'")
@@ -69,7 +72,7 @@ def main() -> None:
     io.write_table(
         predictions[list(PredictionRow.model_fields)], PredictionRow, out / "predictions.parquet"
     )
-    io.write_json(metrics, out / "metrics.json")
+    io.write_record(MetricsFile.model_validate(metrics), out / "metrics.json")
     with io.atomic_open(out / "ade.csv", "w", encoding="utf-8", newline="") as handle:
         table.to_csv(handle, index=False, float_format="%.4f")
     figures = evaluation_figures(

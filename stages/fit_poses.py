@@ -11,12 +11,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from schemas.demos import IndexRow, SceneRow, TrajectoryRow
 from schemas.markers import MarkerRow
 from schemas.params.base import PathsParams
 from schemas.params.perception import FitPosesParams
 from schemas.perception_reports import PerceptionReport
 from tptraj import io
+from tptraj.data import DemoSet
 from tptraj.perception.session import fit_demos, read_demo_tracker, read_session
 
 
@@ -30,9 +30,8 @@ def main() -> None:
     scenes, trajectories, index, report = fit_demos(markers, tracks, session, params)
     checked = PerceptionReport.model_validate(report)
     out = Path(paths.demos)
-    io.write_table(index, IndexRow, out / "index.parquet")
-    io.write_table(scenes, SceneRow, out / "scenes.parquet")
-    io.write_table(trajectories, TrajectoryRow, out / "trajectories.parquet")
+    # through DemoSet: the rules across the three tables are checked before anything is written
+    DemoSet(index, scenes, trajectories).write(out)
     io.write_json(checked.model_dump(mode="json"), Path(paths.reports) / "perception.json")
     print(
         f"fit_poses: {report['n_written']} of {report['n_demos']} demos written, "

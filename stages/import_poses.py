@@ -9,10 +9,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from schemas.demos import IndexRow, SceneRow, TrajectoryRow
 from schemas.params.base import PathsParams
 from schemas.params.importer import ImportPosesParams
 from tptraj import io
+from tptraj.data import DemoSet
 from tptraj.importers import read_dataset
 
 
@@ -21,9 +21,8 @@ def main() -> None:
     params = io.load_params("import_poses", ImportPosesParams)
     result = read_dataset(params, start=Path.cwd())
     out = Path(paths.demos)
-    io.write_table(result.scenes, SceneRow, out / "scenes.parquet")
-    io.write_table(result.trajectories, TrajectoryRow, out / "trajectories.parquet")
-    io.write_table(result.index, IndexRow, out / "index.parquet")
+    # through DemoSet: the rules across the three tables are checked before anything is written
+    DemoSet(result.index, result.scenes, result.trajectories).write(out)
     io.write_json(result.report, Path(paths.reports) / "import_poses.json")
     print(
         f"import_poses: {result.report['n_demos']} demos from {result.report['source']} "

@@ -20,11 +20,13 @@ import numpy as np
 import torch
 from dvclive import Live
 
-from schemas.params.base import PathsParams
+from schemas.params.base import PathsParams, SceneParams
 from schemas.params.train import TrainParams
+from schemas.prep_reports import StatsFile
+from schemas.runs import RunRecord
 from tptraj import io
 from tptraj.data import DemoSet
-from tptraj.models.protocol import FitContext, get_model_class
+from tptraj.models.protocol import FitContext, check_scene_axis, get_model_class
 from tptraj.prep.normalise import NormStats
 
 
@@ -36,8 +38,9 @@ def main(argv: list[str]) -> None:
     params = io.load_params("train", TrainParams)
     model_class = get_model_class(name)
     config = io.load_params(f"models.{name}", model_class.config_class)
+    check_scene_axis(name, config, io.load_params("scene", SceneParams).up_axis)
 
-    stats = NormStats.from_json(io.read_json(Path(paths.normalised) / "stats.json"))
+    stats = NormStats.from_record(io.read_record(Path(paths.normalised) / "stats.json", StatsFile))
     normalised = DemoSet.read(paths.normalised, stats)
     source = paths.augmented if model_class.trains_on_augmented else paths.normalised
     train = DemoSet.read(source, stats).split("train")
@@ -62,19 +65,17 @@ def main(argv: list[str]) -> None:
         live.log_metric("fit_s", fit_s, plot=live.step == 0)
     model.save(Path(paths.models) / name)
     run_dir.mkdir(parents=True, exist_ok=True)
-    io.write_json(
-        {
-            "model": name,
-            "fit_s": fit_s,
-            "resumed_s": model.resumed_s_,
-            "task_fit_s": model.fit_seconds_,
-            "seed": params.seed,
-            "train_source": source,
-            "n_train": len(train),
-            "n_val": len(val),
-        },
-        run_dir / "run.json",
+    record = RunRecord(
+        model=name,
+        fit_s=fit_s,
+        resumed_s=model.resumed_s_,
+        task_fit_s=model.fit_seconds_,
+        seed=params.seed,
+        train_source=source,
+        n_train=len(train),
+        n_val=len(val),
     )
+    io.write_record(record, run_dir / "run.json")
     print(
         f"train@{name}: {len(train)} train / {len(val)} val demos, fit {fit_s:.1f} s "
         f"-> {Path(paths.models) / name}"

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from schemas.eval import PredictionRow
+from schemas.runs import RunRecord
 from tests.conftest import make_tiny_lab, normalised_splits
 from tptraj import io
 from tptraj.models.protocol import get_model_class
@@ -24,11 +25,18 @@ def test_evaluate_stage_writes_the_scoreboard(tmp_path, monkeypatch, capsys) -> 
             tmp_path / "models" / name
         )
     # fit times come from each run's record (train@<name> writes it), not from the model
-    io.write_json({"fit_s": 0.25}, tmp_path / "models/checkpoints/mean/run.json")
-    io.write_json(
-        {"fit_s": 0.5, "task_fit_s": {"reach": 0.125, "push": 0.375}},
-        tmp_path / "models/checkpoints/tpgmm/run.json",
-    )
+    for name, fit_s, tasks in [("mean", 0.25, {}), ("tpgmm", 0.5, {"reach": 0.125, "push": 0.375})]:
+        record = RunRecord(
+            model=name,
+            fit_s=fit_s,
+            resumed_s=0.0,
+            task_fit_s=tasks,
+            seed=0,
+            train_source="data/normalised",
+            n_train=len(train),
+            n_val=len(val),
+        )
+        io.write_record(record, tmp_path / "models/checkpoints" / name / "run.json")
     (tmp_path / "params.yaml").write_text(
         "paths: {}\nevaluate: {n_plot_demos: 2}\nmodels:\n"
         + "".join(f"  {m}: {{}}\n" for m in MODELS)
@@ -59,6 +67,10 @@ def test_evaluate_stage_writes_the_scoreboard(tmp_path, monkeypatch, capsys) -> 
     assert (tmp_path / "eval/ade.csv").read_text().startswith("label,model,task,ade_mm,ade_mm_std")
     out = capsys.readouterr().out
     assert "ADE mm" in out and "n/a" in out
+    # a run record that is not train@<name>'s is named, not read as "no fit time"
+    io.write_json({"fit_s": 0.25}, tmp_path / "models/checkpoints/mean/run.json")
+    with pytest.raises(ValueError, match=r"checkpoints/mean/run\.json: 'model': Field required"):
+        main()
 
 
 def test_evaluate_names_an_untrained_model(tmp_path, monkeypatch) -> None:

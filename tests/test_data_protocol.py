@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 
+from schemas.demos import IndexRow
 from schemas.params.base import ParamsSection
+from tptraj import io
 from tptraj.data import DemoSet, trajectories_frame
 from tptraj.models.protocol import NotFittedError, TrajectoryModel, load_arrays, save_arrays
 from tptraj.prep.normalise import NormStats, fit_stats
@@ -110,6 +113,24 @@ def test_demoset_rejects_length_mismatch(rng: np.random.Generator) -> None:
         DemoSet(
             index=data.index.assign(n_steps=6), scenes=data.scenes, trajectories=data.trajectories
         )
+
+
+def test_demoset_rejects_rows_of_demos_the_index_does_not_list(
+    rng: np.random.Generator, tmp_path: Path
+) -> None:
+    data = tiny_set(rng)
+    first = data.demo_ids[0]
+    index = data.index[data.index["demo_id"] != first]
+    scenes = data.scenes[data.scenes["demo_id"] != first]
+    with pytest.raises(ValueError, match=rf"trajectories hold rows of 1 demo.*{first!r}"):
+        DemoSet(index=index, scenes=scenes, trajectories=data.trajectories)
+    with pytest.raises(ValueError, match=rf"scenes hold rows of 1 demo.*{first!r}"):
+        DemoSet(index=index, scenes=data.scenes)
+    # a set read from files names the folder; the tables were each valid on their own
+    data.write(tmp_path)
+    io.write_table(index, IndexRow, tmp_path / "index.parquet")
+    with pytest.raises(ValueError, match=re.escape(str(tmp_path)) + ": DemoSet: scenes hold"):
+        DemoSet.read(tmp_path)
 
 
 def test_protocol_units_and_persistence(tmp_path: Path, rng: np.random.Generator) -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import stat
 from pathlib import Path
 
@@ -16,8 +17,10 @@ import yaml
 from schemas.contract import ContractError
 from schemas.demos import SceneRow, TrajectoryRow
 from schemas.params.base import SceneParams
+from schemas.prep_reports import StatsFile
 from tests.test_contract import trajectory
 from tptraj import io
+from tptraj.prep.normalise import NormStats
 
 
 def test_round_trip(tmp_path: Path) -> None:
@@ -81,6 +84,27 @@ def test_reader_accepts_large_string(tmp_path: Path) -> None:
 def test_json_atomic_and_sorted(tmp_path: Path) -> None:
     io.write_json({"b": 1, "a": [1.5]}, tmp_path / "r.json")
     assert (tmp_path / "r.json").read_text() == '{\n  "a": [\n    1.5\n  ],\n  "b": 1\n}\n'
+
+
+def test_json_records_round_trip_and_name_the_bad_entry(tmp_path: Path) -> None:
+    stats = StatsFile(mean=[1.0, 2.0, 3.0], scale=2.0, units="mm", rule="z-score")
+    io.write_record(stats, tmp_path / "stats.json")
+    assert io.read_record(tmp_path / "stats.json", StatsFile) == stats
+    assert NormStats.from_record(stats) == NormStats((1.0, 2.0, 3.0), 2.0)
+    bad = tmp_path / "bad.json"
+    for text, message in [
+        ('{"mean": [1, 2], "scale": 2, "units": "mm", "rule": "r"}', r"'mean': List should have"),
+        ('{"mean": [1, 2, 3], "scale": -2, "units": "mm", "rule": "r"}', r"'scale': Input should"),
+        ('{"mean": [1, 2, 3], "scale": 2, "units": "m", "rule": "r"}', r"'units': Input should"),
+        ('{"mean": [1, 2, 3], "scale": 2, "units": "mm", "rule": "r", "x": 1}', r"'x': Extra"),
+    ]:
+        bad.write_text(text)
+        with pytest.raises(ValueError, match=re.escape(str(bad)) + ": " + message):
+            io.read_record(bad, StatsFile)
+    with pytest.raises(FileNotFoundError, match="expected a StatsFile"):
+        io.read_record(tmp_path / "absent.json", StatsFile)
+    with pytest.raises(ValueError, match="scale"):  # a dict is checked the same way
+        NormStats.from_json({"mean": [1, 2, 3], "scale": 0, "units": "mm", "rule": "r"})
 
 
 def test_atomic_writes_get_the_permissions_a_plain_open_would(tmp_path: Path, monkeypatch) -> None:

@@ -5,13 +5,16 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
+from pydantic import ValidationError
 
+from schemas.eval import MetricsFile
 from tptraj.data import DemoSet, trajectories_frame
 from tptraj.diagnostics import timing_and_path
 from tptraj.geometry import ndq, quat_about_axis
 from tptraj.metrics import (
     ade,
     ade_table,
+    evaluate_models,
     score_demos,
     scoreboard,
     summarise,
@@ -122,3 +125,16 @@ def test_score_summarise_and_scoreboard() -> None:
     assert set(ade_table(metrics)["task"]) == {"all", "push", "reach"}
     with pytest.raises(ValueError, match="no rows for test demo 'c'"):
         score_demos(trajectories_frame(list("ab"), pred_p[:2], 12.5), truth)
+
+    class Fixed:
+        def predict(self, scenes: DemoSet) -> pd.DataFrame:
+            return trajectories_frame(list("abc"), pred_p, 12.5)
+
+    times = {"m": {"total": 1.5, "tasks": {"push": 1.0}}}
+    _, full = evaluate_models({"m": Fixed()}, truth.without_trajectories(), truth, times)
+    checked = MetricsFile.model_validate(full)  # what evaluate writes as eval/metrics.json
+    assert checked.models["m"].fit_s == 1.5 and checked.models["m"].tasks["push"].fit_s == 1.0
+    assert checked.models["m"].tasks["reach"].fit_s is None
+    assert checked.models["m"].tasks["push"].ndq is None
+    with pytest.raises(ValidationError, match="extra"):
+        MetricsFile.model_validate({"models": {"m": {**full["models"]["m"], "extra": 1}}})

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -20,12 +21,21 @@ from tptraj.geometry import (
     quat_angle,
     quat_normalise,
     quat_rotate,
+    quat_slerp,
     rigid_fit,
     rigid_fit_batch,
 )
 from tptraj.perception.calibration import StereoCalibration
 from tptraj.perception.dlc import DlcTable
-from tptraj.perception.poses import FitConfig, fill_gaps, fit_frames, initial_pose, tip_pose
+from tptraj.perception.poses import (
+    FitConfig,
+    fill_gaps,
+    fit_frames,
+    initial_pose,
+    resample_poses,
+    tip_pose,
+    tracker_clock,
+)
 from tptraj.perception.session import (
     fit_demos,
     read_demo_tracker,
@@ -226,6 +236,56 @@ def test_fill_gaps_interpolates_position_and_slerps_rotation() -> None:
         fill_gaps(p, q, np.zeros(n, bool), 6)
 
 
+def test_tracker_rows_resampled_at_the_camera_frames_by_their_timestamps(
+    rng: np.random.Generator,
+) -> None:
+    """formats.md: frame i is at i / 12.5 s; the lab's LabVIEW logs run at 8-20 Hz, so their
+    rows are placed by timestamp, not by count."""
+    rate = 12.5
+    # a tracker logged at ~10.5 Hz with jitter, 2 s late on the Unix clock; constant velocity
+    # and constant angular rate, so lerp and slerp are exact at any time
+    time = 1.7e9 + np.cumsum(np.r_[0.0, rng.uniform(0.08, 0.11, 40)])
+    rel = time - time[0]
+    p = np.column_stack([100.0 * rel, -30.0 * rel, np.full(len(rel), -1800.0)])
+    q = quat_about_axis(np.array([0.0, 0.0, 1.0]), 0.8 * rel)
+    valid = np.ones(len(time), bool)
+    valid[20] = False
+    at, report = tracker_clock(time, rate, "auto", 0.5, "log.txt")
+    assert at is not None and report["clock"] == "timestamps"
+    assert report["file_rows"] == 41 and report["frames"] == int(rel[-1] * rate) + 1
+    assert report["max_row_offset_s"] > 0.5 / rate
+    pr, qr, ok = resample_poses(rel, np.where(valid[:, None], p, np.nan), q, valid, at)
+    frame_t = np.arange(len(at)) / rate
+    assert at == pytest.approx(frame_t, abs=1e-12)
+    expect_p = np.column_stack([100.0 * frame_t, -30.0 * frame_t, np.full(len(at), -1800.0)])
+    # a frame needs both rows around it: the invalid row 20 costs the frames between 19 and 21
+    lost = (at > rel[19]) & (at < rel[21])
+    assert lost.any() and not ok[lost].any() and ok[~lost].all()
+    assert np.abs(pr[ok] - expect_p[ok]).max() < 1e-9 and np.isnan(pr[~ok]).all()
+    expect_q = quat_about_axis(np.array([0.0, 0.0, 1.0]), 0.8 * frame_t)
+    assert ndq(qr[ok], expect_q[ok]).max() < 1e-9
+    # a time on a row needs that row only, even next to an invalid one
+    p1, _, ok1 = resample_poses(rel, p, q, valid, rel[[19, 21]])
+    assert ok1.all() and np.abs(p1 - p[[19, 21]]).max() < 1e-9
+
+
+def test_tracker_clock_keeps_rows_logged_once_per_frame(rng: np.random.Generator) -> None:
+    rate = 12.5
+    # the simulator's tracker: one row per camera frame, ±2 ms of timestamp jitter
+    time = 1.7e9 + np.arange(50) / rate + rng.uniform(-0.002, 0.002, 50)
+    at, report = tracker_clock(time, rate, "auto", 0.5, "gripper.csv")
+    assert at is None and report["clock"] == "rows" and report["frames"] == 50
+    assert 0 < report["max_row_offset_s"] < 0.005
+    forced, rep = tracker_clock(time, rate, "timestamps", 0.5, "gripper.csv")
+    assert forced is not None and rep["clock"] == "timestamps"
+    # no timestamps (an NDI export without the Time column): rows, unless told otherwise
+    none = np.full(50, np.nan)
+    at, report = tracker_clock(none, rate, "auto", 0.5, "gripper.csv")
+    assert at is None and report["max_row_offset_s"] is None
+    with pytest.raises(ValueError, match=r"gripper\.csv: params fit_poses\.tracker_clock"):
+        tracker_clock(none, rate, "timestamps", 0.5, "gripper.csv")
+
+
 def test_tip_pose_is_tool_pose_times_tool_to_tip(rng: np.random.Generator) -> None:
     p = rng.normal(size=(5, 3)) * 100
     q = quat_normalise(rng.normal(size=(5, 4)))
@@ -279,3 +339,31 @@ def test_session_end_to_end_is_exact_on_noise_free_files(tmp_path: Path) -> None
     assert [f["demo_id"] for f in report["flagged"]] == ["d02"]
     assert report["demos"]["d01"]["gripper"]["gap_rows"] == 4
     assert set(index["split"]) == {"unassigned"} and set(index["source"]) == {"recording"}
+    clock = report["demos"]["d00"]["gripper"]["clock"]
+    assert clock["clock"] == "rows" and clock["frames"] == 40 == clock["file_rows"]
+    assert report["demos"]["d00"]["gripper"]["camera_frames_beyond"] == 0
+
+    # the same tracker logged at 25 Hz (one row between every two camera frames): rows taken as
+    # frames would play the demo at twice its speed; by their timestamps they are exact again
+    slow = tracks["d00"]
+    mid_p = 0.5 * (slow.p[:-1] + slow.p[1:])
+    mid_q = quat_slerp(slow.q[:-1], slow.q[1:], 0.5)
+    n_fast = 2 * len(slow.p) - 1
+    fast = replace(
+        slow,
+        frame=np.arange(n_fast),
+        time=slow.time[0] + np.arange(n_fast) / 25.0,
+        p=np.insert(slow.p, np.arange(1, len(slow.p)), mid_p, axis=0),
+        q=np.insert(slow.q, np.arange(1, len(slow.q)), mid_q, axis=0),
+        valid=np.ones(n_fast, bool),
+        error=np.full(n_fast, np.nan),
+    )
+    _, traj2, _, report2 = fit_demos(markers, {**tracks, "d00": fast}, session, FitPosesParams())
+    clock = report2["demos"]["d00"]["gripper"]["clock"]
+    assert clock["clock"] == "timestamps" and clock["file_rows"] == 79 and clock["frames"] == 40
+    tr = traj2[traj2["demo_id"] == "d00"]
+    assert np.linalg.norm(tr[["x", "y", "z"]].to_numpy() - truths[0].tip_p, axis=1).max() < 1e-3
+    rows_rule = FitPosesParams(tracker_clock="rows")
+    _, traj3, _, _ = fit_demos(markers, {**tracks, "d00": fast}, session, rows_rule)
+    tr = traj3[traj3["demo_id"] == "d00"]
+    assert len(tr) == 79 and np.abs(tr[["x", "y", "z"]].to_numpy()[:40] - truths[0].tip_p).max() > 1

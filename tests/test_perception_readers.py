@@ -7,11 +7,13 @@ from __future__ import annotations
 import json
 import re
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from schemas.params.perception import FitPosesParams
 from tests import perception_synth as syn
 from tptraj.perception.calibration import (
     CalibrationError,
@@ -29,6 +31,7 @@ from tptraj.perception.dlc import (
     read_dlc_csv,
 )
 from tptraj.perception.ndi import NdiFormatError, read_labview_txt, read_ndi_track_csv
+from tptraj.perception.session import on_camera_frames
 
 # ../shared beside the project root (as the checkout and CI lay it out)
 REAL = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "realfiles"
@@ -91,6 +94,22 @@ def test_real_dlc_names_match_the_importer_regex() -> None:
     )
 
 
+def test_a_file_without_a_dlc_name_is_found_with_a_warning(tmp_path: Path) -> None:
+    """formats.md §1.1: the lab's combined files match no DLC name, so a warning, not an error."""
+    for view in ("left", "right"):
+        (tmp_path / f"markers_trajectory_{view}_2d.csv").write_text(_dlc_text())
+    (tmp_path / "markers_trajectory_3d.csv").write_text("")
+    with pytest.warns(UserWarning, match=r"markers_trajectory_left_2d\.csv: not a DeepLabCut"):
+        assert find_dlc_file(tmp_path, "left").name == "markers_trajectory_left_2d.csv"
+    # a DLC-named file of the view wins over a loose name, without a warning
+    named = tmp_path / "d1-rightDLC_resnet50_taskJan1shuffle1_1000.csv"
+    named.write_text(_dlc_text())
+    assert find_dlc_file(tmp_path, "right") == named
+    (tmp_path / "markers_trajectory_left_2d.csv").rename(tmp_path / "upper.csv")
+    with pytest.raises(FileNotFoundError, match="exactly one DLC CSV"):
+        find_dlc_file(tmp_path, "left")
+
+
 @needs_real
 def test_real_stereo_pair_and_dlc_named_files(tmp_path: Path) -> None:
     for p in REAL_FILES:
@@ -117,6 +136,12 @@ def test_real_labview_log_parses() -> None:
     # tool 2 is zero-filled (unseen) at the start: gaps, never a pose at the origin
     assert not t2.valid[0] and t2.valid[-1] and 0 < t2.valid.sum() < len(t2.valid)
     assert np.isnan(t2.p[~t2.valid]).all()
+    # its rows come every 77-119 ms (not the camera's 80): 48 rows span 4.44 s, so they cover
+    # 56 camera frames, and row 47 would be 0.68 s late taken as frame 47
+    track, clock = on_camera_frames(t1, FitPosesParams())
+    assert clock["clock"] == "timestamps" and clock["frames"] == 56 == len(track.valid)
+    assert clock["max_row_offset_s"] == pytest.approx(0.684, abs=1e-3)
+    assert track.valid.all() and track.p[0] == pytest.approx(t1.p[0])
 
 
 # --- DLC CSV reject rules (formats.md §1.6) --------------------------------------------------
@@ -174,6 +199,11 @@ DLC_REJECTS = [
         "coordinates_outside",
         _set(6, 5, "2500.0"),
         r"row 6 column 5: coordinates \(2500.0, 400.0\) outside the image",
+    ),
+    (
+        "y_outside",
+        _set(6, 6, "2000.0"),
+        r"row 6 column 6: coordinates \(300.0, 2000.0\) outside the image",
     ),
     (
         "3d_file",
@@ -262,12 +292,16 @@ def test_dlc_pair_rules(tmp_path: Path) -> None:
         check_stereo_pair(left, other)
     with pytest.raises(
         DlcFormatError,
-        match=r"left has 6 frames, right 3: expected a "
+        match=r"left has 6 frames, right 3, 3 of them in one view only: expected a "
         r"difference ≤ 1",
     ):
         check_stereo_pair(left, short)
     _, _, dropped = check_stereo_pair(left, short, allow_truncate=True)
     assert dropped == 3
+    # as many frames, numbered 2-7 against 0-5: the views are out of step
+    offset = replace(left, frames=left.frames + 2)
+    with pytest.raises(DlcFormatError, match=r"left has 6 frames, right 6, 4 of them in one"):
+        check_stereo_pair(left, offset)
 
 
 # --- calibration and session files (formats.md §3) -------------------------------------------
@@ -302,6 +336,13 @@ def _entry(key: str, index: int, value: float) -> Callable[[dict], None]:
     return edit
 
 
+def _rectified_undistorted(doc: dict) -> None:
+    # zero distortion, but the stereo R still a rotation: not rectified parameters either
+    doc.update(rectified=True)
+    for key in ("D1", "D2"):
+        _mat(key, [0.0] * 5, 1, 5)(doc)
+
+
 ROT_BAD = [1.0, 0.01, 0, 0, 1, 0, 0, 0, 1]
 REFLECT = [1.0, 0, 0, 0, 1, 0, 0, 0, -1]
 CALIB_REJECTS = [
@@ -332,6 +373,11 @@ CALIB_REJECTS = [
         "rectified_with_distortion",
         lambda d: d.update(rectified=True),
         r"field 'rectified' is true but D1/D2 are not zero",
+    ),
+    (
+        "rectified_with_rotation",
+        _rectified_undistorted,
+        r"field 'rectified' is true but D1/D2 are not zero or R is not the identity",
     ),
     ("missing_field", lambda d: d.pop("image_width"), r"field 'image_width' missing"),
     ("missing_node", lambda d: d.pop("D2"), r"node 'D2': missing"),
@@ -440,6 +486,26 @@ def _ndi_text(n: int = 6, valid: np.ndarray | None = None) -> str:
     q = np.tile([0.0, 0.0, 0.6, 0.8], (n, 1))
     p = np.column_stack([np.arange(n) * 10.0, np.zeros(n), np.full(n, -1800.0)])
     return syn.ndi_csv(p, q, np.ones(n, bool) if valid is None else valid)
+
+
+def test_ndi_columns_are_found_by_their_header_name(tmp_path: Path) -> None:
+    """formats.md §4a: locate columns by header name, not by position."""
+    text = _ndi_text()
+    path = tmp_path / "plain.csv"
+    path.write_text(text)
+    plain = read_ndi_track_csv(path, "gripper")
+
+    def swap(cells: list[str]) -> list[str]:  # Q0 <-> Tx and Qx <-> Tz, header and data
+        for a, b in ((NDI_COL["Q0"], NDI_COL["Tx"]), (NDI_COL["Qx"], NDI_COL["Tx"] + 2)):
+            cells[a - 1], cells[b - 1] = cells[b - 1], cells[a - 1]
+        return cells
+
+    swapped = text
+    for row in range(1, len(text.splitlines()) + 1):
+        swapped = _edit_line(swapped, row, swap)
+    path.write_text(swapped)
+    moved = read_ndi_track_csv(path, "gripper")
+    assert np.array_equal(moved.p, plain.p) and np.array_equal(moved.q, plain.q)
 
 
 NDI_COL = {"Tools": 1, "Frame": 3, "Time": 4, "State": 6, "Q0": 7, "Qx": 8, "Tx": 11, "Error": 14}
@@ -574,3 +640,19 @@ def test_labview_rejects(tmp_path: Path, body: str, message: str) -> None:
     path.write_text(LABVIEW_HEAD + body, newline="")
     with pytest.raises(NdiFormatError, match=re.escape(str(path)) + ".*" + message):
         read_labview_txt(path, "8700449")
+
+
+@pytest.mark.parametrize(
+    ("head", "message"),
+    [
+        # both lines saying `Tool 1` would hand tool 1's columns to a request for 8700339
+        (LABVIEW_HEAD.replace("Tool 2 :", "Tool 1 :"), r"row 2: expected 'Tool 2 :<rom file>'"),
+        (LABVIEW_HEAD.replace("Measurement Completed", "Done"), r"rows 1-6: expected the 6-line"),
+        (LABVIEW_HEAD.replace("8700449", "8700339"), r"rows 1-2: expected exactly one tool"),
+    ],
+)
+def test_labview_header_rejects(tmp_path: Path, head: str, message: str) -> None:
+    path = tmp_path / "d1.txt"
+    path.write_text(head + _lv_line(13, 2, SEEN, ZERO), newline="")
+    with pytest.raises(NdiFormatError, match=re.escape(str(path)) + ".*" + message):
+        read_labview_txt(path, "8700339")

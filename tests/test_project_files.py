@@ -27,12 +27,28 @@ def test_every_params_section_validates(path: Path) -> None:
             SECTIONS[name].model_validate(section)
 
 
-def test_model_entries_validate_with_their_config() -> None:
-    from tptraj.models.protocol import get_model_class
+@pytest.mark.parametrize(
+    "params_file", [ROOT / "params.yaml", ROOT / "benchmarks" / "assembly" / "params.yaml"]
+)
+def test_model_entries_validate_with_their_config(params_file: Path) -> None:
+    from tptraj.models.protocol import check_scene_axis, get_model_class
 
-    models = read_params_file(ROOT / "params.yaml")["models"]
-    for name, config in models.items():
-        get_model_class(name).config_class.model_validate(config or {})
+    params = read_params_file(params_file)
+    for name, entry in params["models"].items():
+        config = get_model_class(name).config_class.model_validate(entry or {})
+        check_scene_axis(name, config, params["scene"]["up_axis"])
+
+
+def test_a_model_axis_unlike_the_scene_is_refused() -> None:
+    from schemas.params.baselines import TPGMMConfig
+    from schemas.params.transformer import TransformerParams
+    from tptraj.models.protocol import check_scene_axis
+
+    message = r"models\.tpgmm\.up_axis is 'y' but scene\.up_axis is 'z'"
+    with pytest.raises(ValueError, match=message):
+        check_scene_axis("tpgmm", TPGMMConfig(up_axis="y"), "z")
+    check_scene_axis("tpgmm", TPGMMConfig(up_axis="z"), "z")
+    check_scene_axis("tp_transformer", TransformerParams(), "z")  # no axis of its own
 
 
 def test_dvc_stage_commands_point_at_modules() -> None:

@@ -39,7 +39,12 @@ def make_project(root: Path, models: dict[str, object]) -> DemoSet:
     train.to_normalised(stats).write(root / "data/augmented")
     (root / "params.yaml").write_text(
         yaml.safe_dump(
-            {"paths": {}, "train": {"seed": 3, "threads": 1, "progress": False}, "models": models}
+            {
+                "paths": {},
+                "scene": {},
+                "train": {"seed": 3, "threads": 1, "progress": False},
+                "models": models,
+            }
         )
     )
     return val
@@ -127,7 +132,12 @@ def test_train_stage_is_generic_and_validates_params(
         assert io.read_json("models/checkpoints/test_constant/run.json")["n_train"] == 6
         (tmp_path / "params.yaml").write_text(
             yaml.safe_dump(
-                {"paths": {}, "train": {"seed": 0}, "models": {"test_constant": {"ofset": 1}}}
+                {
+                    "paths": {},
+                    "scene": {},
+                    "train": {"seed": 0},
+                    "models": {"test_constant": {"ofset": 1}},
+                }
             )
         )
         with pytest.raises(ValueError, match=r"models\.test_constant\.ofset"):

@@ -32,6 +32,13 @@ class DemoSet:
         missing = ids - set(self.scenes["demo_id"])
         if missing:
             raise ValueError(f"DemoSet: demo {sorted(missing)[0]!r} has no scene rows")
+        for name, table in (("scenes", self.scenes), ("trajectories", self.trajectories)):
+            orphans = set() if table is None else set(table["demo_id"]) - ids
+            if orphans:
+                raise ValueError(
+                    f"DemoSet: {name} hold rows of {len(orphans)} demo(s) that the index does "
+                    f"not list, e.g. {sorted(orphans)[0]!r} (expected every demo in the index)"
+                )
         if self.trajectories is not None:
             lengths = self.trajectories.groupby("demo_id", sort=False).size()
             expected = self.index.set_index("demo_id")["n_steps"]
@@ -53,12 +60,12 @@ class DemoSet:
         trajectories = (
             io.read_table(d / "trajectories.parquet", TrajectoryRow) if with_trajectories else None
         )
-        return cls(
-            index=io.read_table(d / "index.parquet", IndexRow),
-            scenes=io.read_table(d / "scenes.parquet", SceneRow),
-            trajectories=trajectories,
-            stats=stats,
-        )
+        index = io.read_table(d / "index.parquet", IndexRow)
+        scenes = io.read_table(d / "scenes.parquet", SceneRow)
+        try:
+            return cls(index=index, scenes=scenes, trajectories=trajectories, stats=stats)
+        except ValueError as err:
+            raise ValueError(f"{d}: {err}") from err
 
     def write(self, directory: str | Path) -> None:
         d = Path(directory)

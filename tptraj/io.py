@@ -158,6 +158,26 @@ def read_json(path: PathLike) -> Any:
             ) from err
 
 
+def write_record(record: BaseModel, path: PathLike) -> None:
+    """A JSON artifact from its (validated) model, as `write_json` writes it."""
+    write_json(record.model_dump(mode="json"), path)
+
+
+def read_record(path: PathLike, model: type[P]) -> P:
+    """A JSON artifact validated by its model; a bad entry names the file, key and value."""
+    if not Path(path).exists():
+        raise FileNotFoundError(f"{path}: artifact not found (expected a {model.__name__})")
+    try:
+        return model.model_validate(read_json(path))
+    except ValidationError as err:
+        first = err.errors()[0]
+        loc = ".".join(str(p) for p in first["loc"]) or "(top level)"
+        raise ValueError(
+            f"{path}: '{loc}': {first['msg']} (got {first.get('input')!r:.80}; "
+            f"expected a {model.__name__})"
+        ) from err
+
+
 def write_text_atomic(path: PathLike, write: Callable[[IO[str]], None]) -> None:
     """Write a text file through `write(handle)`, atomically."""
     with atomic_open(path, "w", encoding="utf-8", newline="") as handle:

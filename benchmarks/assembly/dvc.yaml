@@ -30,6 +30,8 @@ stages:
         - ../../../../stages/__init__.py
         - ../../../../stages/import_poses.py
         - ../../../../tptraj/importers.py
+        - ../../../../tptraj/data.py
+        - ../../../../tptraj/prep/normalise.py
         - ../../../../tptraj/geometry.py
         - ../../../../tptraj/io.py
         - ../../../../schemas
@@ -134,6 +136,7 @@ stages:
     params:
       - train
       - models.${item.model}
+      - scene.up_axis
       - paths.normalised
       - paths.augmented
       - paths.models

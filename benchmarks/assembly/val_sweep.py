@@ -46,6 +46,7 @@ import yaml
 
 from schemas.params.prep import AugmentParams
 from schemas.params.transformer import TransformerParams
+from schemas.prep_reports import StatsFile
 from tptraj import io
 from tptraj.benchmark import transformer_entry
 from tptraj.cli import positive_int
@@ -243,12 +244,9 @@ def main() -> None:
     rows = []
     for seed in (int(s) for s in args.seeds.split(",")):
         run = HERE / params["benchmark"]["runs"] / str(seed) / "data" / "normalised"
+        stats = NormStats.from_record(io.read_record(run / "stats.json", StatsFile))
         normalised = without_objects(
-            without_orientation(
-                DemoSet.read(run, NormStats.from_json(io.read_json(run / "stats.json"))),
-                position_only,
-            ),
-            dropped,
+            without_orientation(DemoSet.read(run, stats), position_only), dropped
         )
         if start_token:
             normalised = with_start_token(normalised)

@@ -33,8 +33,13 @@ class TriangulateParams(ParamsSection):
 class FitPosesParams(ParamsSection):
     """Template fitting, initial-pose aggregation and gripper gap handling."""
 
-    # frames per second of camera and tracker (frame i ↔ t = i / rate_hz)
+    # camera frames per second (frame i ↔ t = i / rate_hz)
     rate_hz: float = Field(default=12.5, gt=0)
+    # which tracker pose is camera frame i: "rows" (row k is frame k), "timestamps" (the rows
+    # resampled at t_0 + i / rate_hz by their timestamps, t_0 the first row's), "auto"
+    # (timestamps when a row lies more than clock_tolerance_frames from k / rate_hz)
+    tracker_clock: Literal["auto", "rows", "timestamps"] = "auto"
+    clock_tolerance_frames: float = Field(default=0.5, gt=0)
     # σ2/σ1 of the visible template subset below which a frame's fit is degenerate
     min_collinearity_ratio: float = Field(default=0.05, gt=0, lt=1)
     # leave-one-out: a marker whose removal cuts the RMS by more than this fraction is an outlier

@@ -24,6 +24,7 @@ import numpy as np
 import pandas as pd
 from pydantic import BaseModel
 
+from schemas.prep_reports import StatsFile
 from tptraj import io
 from tptraj.data import DemoSet
 from tptraj.geometry import quat_normalise
@@ -135,7 +136,7 @@ class TrajectoryModel(ABC):
                 f"{d / 'config.json'}: model is {meta.get('model')!r}, expected {cls.name!r}"
             )
         model = cls(cls.config_class.model_validate(meta["config"]))
-        model.stats_ = NormStats.from_json(io.read_json(d / "stats.json"))
+        model.stats_ = NormStats.from_record(io.read_record(d / "stats.json", StatsFile))
         model._load_state(d)
         model.fitted_ = True
         return model
@@ -185,6 +186,17 @@ def get_model_class(name: str) -> type[TrajectoryModel]:
     if name not in REGISTRY:
         raise KeyError(f"model {name!r} is not registered; known: {sorted(REGISTRY)}")
     return REGISTRY[name]
+
+
+def check_scene_axis(name: str, config: BaseModel, up_axis: str) -> None:
+    """A model whose config names a vertical axis (the frame-based ones build their paired
+    frames about it) must use the scene's: the two are separate params entries."""
+    declared = getattr(config, "up_axis", None)
+    if declared is not None and declared != up_axis:
+        raise ValueError(
+            f"params.yaml: models.{name}.up_axis is {declared!r} but scene.up_axis is "
+            f"{up_axis!r} (expected the same vertical for the scene and the model)"
+        )
 
 
 def save_arrays(path: Path, arrays: dict[str, np.ndarray]) -> None:

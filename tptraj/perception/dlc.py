@@ -9,6 +9,7 @@ become *missing*, never a point; each is counted in `DlcTable.normalised`.
 from __future__ import annotations
 
 import re
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -67,15 +68,26 @@ def match_dlc_name(name: str) -> tuple[str, str] | None:
 
 
 def find_dlc_file(directory: Path, view: str) -> Path:
-    """`<dir>/<view>.csv`, else the one DLC-named CSV whose video stem ends in `-<view>`."""
+    """`<dir>/<view>.csv`, else the one DLC-named CSV whose video stem ends in `-<view>`, else
+    (with a warning: formats.md §1.1, the lab's combined `markers_trajectory_<view>_2d.csv`
+    match no DLC name) the one other CSV whose name has `<view>` as a word."""
     plain = directory / f"{view}.csv"
     if plain.exists():
         return plain
-    hits = []
+    hits, loose = [], []
+    word = re.compile(rf"(^|[-_.]){re.escape(view)}([-_.]|$)")
     for path in sorted(directory.glob("*.csv")):
         parsed = match_dlc_name(path.name)
         if parsed and parsed[0].endswith(f"-{view}"):
             hits.append(path)
+        elif parsed is None and word.search(path.stem):
+            loose.append(path)
+    if not hits and len(loose) == 1:
+        warnings.warn(
+            f"{loose[0]}: not a DeepLabCut output name (formats.md §1.1); read as the {view} view",
+            stacklevel=2,
+        )
+        return loose[0]
     if len(hits) != 1:
         raise FileNotFoundError(
             f"{directory}: expected {view}.csv or exactly one DLC CSV named "
@@ -201,11 +213,13 @@ def read_dlc_csv(
         w, h = image_size
         m = BOUNDS_MARGIN_PX
         px, py = trip[:, :, 0], trip[:, :, 1]
-        out = ~nan_xy & ~zero & ((px < -m) | (px > w + m) | (py < -m) | (py > h + m))
+        out_x = (px < -m) | (px > w + m)
+        out = ~nan_xy & ~zero & (out_x | (py < -m) | (py > h + m))
         if out.any():
             r, t = np.argwhere(out)[0]
+            column = 3 * t + 2 if out_x[r, t] else 3 * t + 3  # the coordinate that is outside
             raise DlcFormatError(
-                f"{name}: row {n_head + r + 1} column {3 * t + 2}: coordinates "
+                f"{name}: row {n_head + r + 1} column {column}: coordinates "
                 f"({px[r, t]}, {py[r, t]}) outside the image [−{m:g}, {w}+{m:g}]×[−{m:g}, "
                 f"{h}+{m:g}] (calibration image_width/height)"
             )
@@ -294,7 +308,8 @@ def _check_increasing(name: str, n_head: int, frames: np.ndarray) -> None:
 def check_stereo_pair(
     left: DlcTable, right: DlcTable, allow_truncate: bool = False
 ) -> tuple[DlcTable, DlcTable, int]:
-    """Same keypoints in both views, frame counts within 1 (or any with allow_truncate).
+    """Same keypoints in both views, and the same frames but for at most one (any with
+    allow_truncate): views of equal length whose frame numbers are offset are out of step.
 
     Returns both tables restricted to their common frames and the number of frames dropped.
     """
@@ -306,14 +321,14 @@ def check_stereo_pair(
             f"in the left and right files (left only {only_l}, right only "
             f"{only_r})"
         )
-    diff = abs(len(left.frames) - len(right.frames))
-    if diff > 1 and not allow_truncate:
+    common = np.intersect1d(left.frames, right.frames)
+    one_view = len(left.frames) + len(right.frames) - 2 * len(common)
+    if one_view > 1 and not allow_truncate:
         raise DlcFormatError(
             f"{left.path} / {right.path}: left has {len(left.frames)} frames, "
-            f"right {len(right.frames)}: expected a difference ≤ 1 "
-            "(set allow_truncate to accept)"
+            f"right {len(right.frames)}, {one_view} of them in one view only: expected a "
+            "difference ≤ 1 (set allow_truncate to accept)"
         )
-    common = np.intersect1d(left.frames, right.frames)
     order = [right.keys.index(k) for k in left.keys]
 
     def take(t: DlcTable, reorder: list[int] | None) -> DlcTable:
@@ -323,8 +338,7 @@ def check_stereo_pair(
             xy, lik = xy[:, reorder], lik[:, reorder]
         return DlcTable(t.path, common, list(left.keys), xy, lik, t.normalised)
 
-    dropped = len(left.frames) + len(right.frames) - 2 * len(common)
-    return take(left, None), take(right, order), dropped
+    return take(left, None), take(right, order), one_view
 
 
 def pool_individuals(table: DlcTable, pools: dict[str, list[str]]) -> DlcTable:

@@ -4,8 +4,8 @@
 Both return a `ToolTrack` in scalar-last quaternions. Non-OK states, sentinel values
 (|v| > 1e20) and unseen tools (all zeros in the LabVIEW log) become gaps (`valid` false), never
 a pose. Rejects raise `NdiFormatError` naming file, row (1-based line), column and expectation.
-Row k of the file is camera frame k (docs/architecture.md §3): the tracker is logged at the
-camera's rate.
+The rows keep the file's timing (`frame`, `time`); which row is which camera frame is
+decided later (`tptraj.perception.poses.tracker_clock`, docs/architecture.md §2).
 """
 
 from __future__ import annotations
@@ -235,7 +235,8 @@ def read_labview_txt(path: str | Path, tool: str) -> ToolTrack:
     roms: dict[int, str] = {}
     for r, text in enumerate(lines[:2], start=1):
         m = _LABVIEW_TOOL.match(text.strip())
-        if not m:
+        # line r must name tool r: the data lines' `Tool 1` / `Tool 2` columns follow that order
+        if not m or int(m.group(1)) != r:
             raise NdiFormatError(
                 f"{p}: row {r}: expected 'Tool {r} :<rom file>', got {text.strip()!r:.60}"
             )

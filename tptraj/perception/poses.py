@@ -13,9 +13,12 @@ reported). Per-frame fits that are degenerate, have RMS > `max_fit_rms_mm`, or l
 mean) are dropped; the pose is the component-wise median position and the quaternion mean of
 the remaining fits.
 
-**Gripper.** Tracker tool pose × T_tool_tip per row (row k ↔ frame k). Gaps are filled (cubic
-spline or linear tip position, slerp rotation; held constant before the first / after the last
-valid row); a gap longer than `max_gap_frames` flags the demo.
+**Gripper.** Tracker tool pose × T_tool_tip per camera frame. Which tracker pose belongs to
+camera frame i (at i / rate_hz s, formats.md conventions) is `tracker_clock`'s call: row k is
+frame k when the tracker was logged once per frame, otherwise the rows are resampled at the
+frames' times by their timestamps (`resample_poses`). Gaps are filled (cubic spline or linear
+tip position, slerp rotation; held constant before the first / after the last valid row); a
+gap longer than `max_gap_frames` flags the demo.
 """
 
 from __future__ import annotations
@@ -41,6 +44,8 @@ from tptraj.geometry import (
 )
 
 MAD_TO_SIGMA = 1.4826
+# Unix seconds in float64 resolve ~0.24 µs: times closer than this are one instant
+CLOCK_EPS_S = 1e-6
 # robust-sigma floors: below these a spread is noise-free and rejection would cut good frames
 MIN_SIGMA_MM = 0.5
 MIN_SIGMA_RAD = np.deg2rad(0.5)
@@ -157,6 +162,87 @@ def fill_gaps(
     return p_out, q_out, long
 
 
+def tracker_clock(
+    time: FloatArray, rate_hz: float, mode: str, tolerance_frames: float, source: str
+) -> tuple[FloatArray | None, dict[str, Any]]:
+    """The camera frames' times in s since the tracker's first row, or None where row k is
+    frame k.
+
+    time: (N,) the tracker rows' timestamps in s (all NaN when the file has none). mode:
+    "rows" (row k is frame k), "timestamps" (frame i is at i / rate_hz after the first row, for
+    every frame up to the last row; the file must have timestamps) or "auto": "timestamps" when some
+    row lies more than `tolerance_frames` frames from k / rate_hz (a tracker logged at its own
+    rate: the lab's LabVIEW logs run at 8-20 Hz), else "rows" (logged once per camera frame,
+    where resampling would only add the timestamps' jitter). The first row is taken as frame
+    0's instant: nothing in the files relates the camera's clock to the tracker's.
+    Returns (frame times (M,) or None, a report: the clock used, file rows, frames, the
+    largest |time[k] − time[0] − k / rate_hz| in s).
+    """
+    n = len(time)
+    stamped = n > 0 and bool(np.all(np.isfinite(time)))
+    offset = None
+    if stamped:
+        offset = float(np.max(np.abs(time - time[0] - np.arange(n) / rate_hz)))
+    if mode == "timestamps" and not stamped:
+        raise ValueError(
+            f"{source}: params fit_poses.tracker_clock is 'timestamps' but the file has no "
+            "timestamp on every row (expected a time column)"
+        )
+    if mode not in ("rows", "timestamps", "auto"):
+        raise ValueError(
+            f"tracker_clock: mode must be 'rows', 'timestamps' or 'auto', got {mode!r}"
+        )
+    use = mode == "timestamps" or (
+        mode == "auto" and offset is not None and offset > tolerance_frames / rate_hz
+    )
+    at = None
+    if use:
+        n_frames = int(np.floor((time[-1] - time[0] + CLOCK_EPS_S) * rate_hz)) + 1
+        at = np.arange(n_frames) / rate_hz
+    report = {
+        "clock": "timestamps" if use else "rows",
+        "file_rows": n,
+        "frames": n if at is None else len(at),
+        "max_row_offset_s": offset,
+    }
+    return at, report
+
+
+def resample_poses(
+    time: FloatArray, p: FloatArray, q: FloatArray, valid: np.ndarray, at: FloatArray
+) -> tuple[FloatArray, FloatArray, np.ndarray]:
+    """Tracker poses at the times `at` (M,) from rows at `time` (N,), non-decreasing, both on
+    one clock (relative times keep the precision that Unix seconds lose).
+
+    p: (N, 3), q: (N, 4) scalar-last, valid: (N,). Each time gets the straight line between
+    the positions of the two rows around it and the slerp between their rotations, weighted by
+    its place between their timestamps; it is invalid (p NaN, q identity) where one of those
+    rows is (a time that falls on a row needs only that row) or outside [time[0], time[-1]].
+    Returns p (M, 3), q (M, 4), valid (M,).
+    """
+    n = len(time)
+    if n == 1:
+        hit = np.isclose(at, time[0], rtol=0.0, atol=CLOCK_EPS_S) & bool(valid[0])
+        return (
+            np.where(hit[:, None], p[0], np.nan),
+            np.where(hit[:, None], q[0], np.array([0.0, 0.0, 0.0, 1.0])),
+            hit,
+        )
+    lo = np.clip(np.searchsorted(time, at, side="right") - 1, 0, n - 2)
+    hi = lo + 1
+    span = time[hi] - time[lo]
+    on_lo, on_hi = at - time[lo] <= CLOCK_EPS_S, time[hi] - at <= CLOCK_EPS_S
+    w = np.clip((at - time[lo]) / np.where(span > 0, span, 1.0), 0.0, 1.0)
+    w = np.where(on_lo, 0.0, np.where(on_hi, 1.0, w))
+    ok = (at >= time[0] - CLOCK_EPS_S) & (at <= time[-1] + CLOCK_EPS_S)
+    ok &= (valid[lo] | on_hi) & (valid[hi] | on_lo)
+    p0, p1 = np.nan_to_num(p[lo]), np.nan_to_num(p[hi])
+    p_out = np.where(ok[:, None], p0 + w[:, None] * (p1 - p0), np.nan)
+    q_out = quat_slerp(q[lo], q[hi], w)
+    q_out = np.where(ok[:, None], q_out, np.array([0.0, 0.0, 0.0, 1.0]))
+    return p_out, q_out, ok
+
+
 def tip_pose(
     p_tool: FloatArray, q_tool: FloatArray, T_tool_tip: FloatArray
 ) -> tuple[FloatArray, FloatArray]:
@@ -208,7 +294,7 @@ def initial_pose(
 ) -> ObjectPose | None:
     """The object's initial world pose from per-frame fits (see the module's rule).
 
-    tip_world: (N, 3) gripper tip per tracker row (row k ↔ frame k). None when no frame fits.
+    tip_world: (N, 3) gripper tip per camera frame. None when no frame fits.
     """
     T = T_world_cam @ pose_to_matrix(fits.t, fits.q)
     pw, qw = matrix_to_pose(T)

@@ -7,7 +7,7 @@ and `fit_demos` are pure functions of what they read.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -42,7 +42,9 @@ from tptraj.perception.poses import (
     initial_pose,
     observed_markers,
     rejection_counts,
+    resample_poses,
     tip_pose,
+    tracker_clock,
 )
 from tptraj.perception.triangulate import TriangulationChecks, markers_frame, triangulate_views
 
@@ -219,6 +221,24 @@ def read_demo_tracker(raw: str | Path, demo: DemoEntry, tool: str) -> ToolTrack:
     return read_tracker(path, tool)
 
 
+def on_camera_frames(track: ToolTrack, params: FitPosesParams) -> tuple[ToolTrack, dict[str, Any]]:
+    """The track with one entry per camera frame (`poses.tracker_clock` decides how), and the
+    clock's report."""
+    at, clock = tracker_clock(
+        track.time, params.rate_hz, params.tracker_clock, params.clock_tolerance_frames, track.path
+    )
+    if at is None:
+        return track, clock
+    start = track.time[0]
+    p, q, valid = resample_poses(track.time - start, track.p, track.q, track.valid, at)
+    frames = np.arange(len(at), dtype=np.int64)
+    unknown = np.full(len(at), np.nan)
+    return (
+        replace(track, frame=frames, time=start + at, p=p, q=q, valid=valid, error=unknown),
+        clock,
+    )
+
+
 def fit_demos(
     markers: pd.DataFrame, tracks: dict[str, ToolTrack], session: Session, params: FitPosesParams
 ) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame, dict[str, Any]]:
@@ -240,15 +260,15 @@ def fit_demos(
     by_demo = dict(tuple(markers.groupby("demo_id", sort=False)))
     for demo in session.demos:
         did = demo.demo_id
-        track = tracks[did]
         rep: dict[str, Any] = {"objects": {}}
         per_demo[did] = rep
-        n = len(track.valid)
         rep["gripper"] = {
-            "rows": n,
-            "valid_rows": int(track.valid.sum()),
-            "high_error_rows": track.n_high_error,
+            "rows": len(tracks[did].valid),
+            "valid_rows": int(tracks[did].valid.sum()),
+            "high_error_rows": tracks[did].n_high_error,
         }
+        track, rep["gripper"]["clock"] = on_camera_frames(tracks[did], params)
+        n = len(track.valid)
         if not track.valid.any():
             dropped.append({"demo_id": did, "reason": "no_valid_tracker_row"})
             continue
@@ -277,6 +297,9 @@ def fit_demos(
             )
         mk = by_demo.get(did, markers.iloc[:0])
         rep["unused_individuals"] = sorted(set(mk["individual"].unique()) - set(demo.individuals))
+        # camera frames past the tracker's last one have no gripper pose: counted, not used
+        camera_frames = int(mk["frame"].max()) + 1 if len(mk) else 0
+        rep["gripper"]["camera_frames_beyond"] = max(camera_frames - n, 0)
         rows, missing = [], []
         for inst, otype in demo.individuals.items():
             names = list(session.templates[otype])

@@ -17,6 +17,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pandas as pd
 
+from schemas.prep_reports import StatsFile
+
 if TYPE_CHECKING:  # tptraj.data imports this module for NormStats
     from tptraj.data import DemoSet
 
@@ -43,13 +45,14 @@ class NormStats:
         }
 
     @classmethod
+    def from_record(cls, record: StatsFile) -> NormStats:
+        """From stats.json as read by `tptraj.io.read_record(path, StatsFile)`."""
+        return cls(mean=(record.mean[0], record.mean[1], record.mean[2]), scale=record.scale)
+
+    @classmethod
     def from_json(cls, data: dict[str, Any]) -> NormStats:
-        mean = data["mean"]
-        if len(mean) != 3:
-            raise ValueError(f"stats.mean: expected 3 values, got {len(mean)}")
-        return cls(
-            mean=(float(mean[0]), float(mean[1]), float(mean[2])), scale=float(data["scale"])
-        )
+        """From stats.json's content (a dict), validated as StatsFile."""
+        return cls.from_record(StatsFile.model_validate(data))
 
     def forward(self, df: pd.DataFrame) -> pd.DataFrame:
         """Normalise the x, y, z columns of a scenes or trajectories table (copy)."""

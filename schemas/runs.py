@@ -1,0 +1,19 @@
+"""`models/checkpoints/<name>/run.json`: what `train@<name>` did, read by `evaluate` (fit times)."""
+
+from __future__ import annotations
+
+from pydantic import Field
+
+from schemas.contract import JsonRecord
+
+
+class RunRecord(JsonRecord):
+    model: str = Field(min_length=1)
+    # seconds of training, those of the runs a resumed fit continued included
+    fit_s: float = Field(ge=0)
+    resumed_s: float = Field(ge=0)
+    task_fit_s: dict[str, float]
+    seed: int
+    train_source: str
+    n_train: int = Field(ge=1)
+    n_val: int = Field(ge=0)
