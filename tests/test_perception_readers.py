@@ -506,6 +506,10 @@ def test_ndi_columns_are_found_by_their_header_name(tmp_path: Path) -> None:
     path.write_text(swapped)
     moved = read_ndi_track_csv(path, "gripper")
     assert np.array_equal(moved.p, plain.p) and np.array_equal(moved.q, plain.q)
+    # empty cells past the header (a CSV writer's trailing commas) are no values
+    head, *rows = text.splitlines()
+    path.write_text("\n".join([head, *(row + ",," for row in rows)]) + "\n")
+    assert np.array_equal(read_ndi_track_csv(path, "gripper").p, plain.p, equal_nan=True)
 
 
 NDI_COL = {"Tools": 1, "Frame": 3, "Time": 4, "State": 6, "Q0": 7, "Qx": 8, "Tx": 11, "Error": 14}
@@ -551,6 +555,11 @@ NDI_REJECTS = [
         r"row 5 column Time \[sec\]: timestamp goes backwards",
     ),
     ("not_a_number", _set(3, NDI_COL["Qx"], "abc"), r"row 3 column Qx: expected a number"),
+    (
+        "values_past_the_header",
+        lambda t: _edit_line(t, 3, lambda cells: [*cells, "", "5.0"]),
+        r"row 3: \d+ columns, expected the header's \d+",
+    ),
     ("no_tools_header", _set(1, 1, "Tool"), r"row 1 column 1: expected 'Tools'"),
 ]
 

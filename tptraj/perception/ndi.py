@@ -163,8 +163,11 @@ def read_ndi_track_csv(path: str | Path, tool: str | None = None) -> ToolTrack:
     vals = np.full((n, 8), np.nan)
     valid = np.zeros(n, bool)
     for i, (r, cells) in enumerate(data):
-        if len(cells) < len(header):
-            raise NdiFormatError(f"{p}: row {r}: {len(cells)} columns, expected {len(header)}")
+        # trailing empty cells are a CSV writer's habit; values past the header are not
+        if len(cells) < len(header) or any(c.strip() for c in cells[len(header) :]):
+            raise NdiFormatError(
+                f"{p}: row {r}: {len(cells)} columns, expected the header's {len(header)}"
+            )
         try:
             count = int(cells[0])
         except ValueError:
