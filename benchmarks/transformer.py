@@ -57,19 +57,18 @@ import pandas as pd
 import torch
 
 from schemas.params.transformer import TransformerParams
-from schemas.prep_reports import StatsFile
 from tptraj import io
 from tptraj.cli import positive_int
-from tptraj.data import POSE, DemoSet
+from tptraj.data import POSE, DemoSet, read_stats
 from tptraj.models.transformer import TPTransformer, count_parameters
 from tptraj.models.transformer.policy import encode
-from tptraj.prep.normalise import NormStats, fit_stats
+from tptraj.prep.normalise import fit_stats
 
 
 def load_data(args: argparse.Namespace) -> tuple[DemoSet, DemoSet, str]:
     norm, aug = Path(args.normalised), Path(args.augmented)
     if (norm / "stats.json").exists():
-        stats = NormStats.from_record(io.read_record(norm / "stats.json", StatsFile))
+        stats = read_stats(norm / "stats.json")
         normalised = DemoSet.read(norm, stats)
         train = (
             DemoSet.read(aug, stats).split("train")

@@ -13,18 +13,16 @@ import numpy as np
 
 from schemas.params.base import PathsParams, SceneParams
 from schemas.params.prep import AugmentParams
-from schemas.prep_reports import StatsFile
 from tptraj import io
-from tptraj.data import DemoSet
+from tptraj.data import DemoSet, read_stats
 from tptraj.prep.augment import augment_demos
-from tptraj.prep.normalise import NormStats
 
 
 def main() -> None:
     paths = io.load_params("paths", PathsParams)
     scene = io.load_params("scene", SceneParams)
     params = io.load_params("augment", AugmentParams)
-    stats = NormStats.from_record(io.read_record(Path(paths.normalised) / "stats.json", StatsFile))
+    stats = read_stats(Path(paths.normalised) / "stats.json")
     demos = DemoSet.read(paths.normalised, stats=stats)
     out = augment_demos(demos, params, scene.up_axis, np.random.default_rng(params.seed))
     out.write(paths.augmented)

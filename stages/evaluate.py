@@ -21,14 +21,12 @@ from schemas.contract import validate_frame
 from schemas.eval import AdeRow, MetricsFile, PredictionRow
 from schemas.params.base import PathsParams
 from schemas.params.evaluate import EvaluateParams
-from schemas.prep_reports import StatsFile
 from schemas.runs import RunRecord
 from tptraj import io
-from tptraj.data import DemoSet
+from tptraj.data import DemoSet, read_stats
 from tptraj.metrics import ade_table, evaluate_models, scoreboard
 from tptraj.models.protocol import get_model_class
 from tptraj.plots import evaluation_figures
-from tptraj.prep.normalise import NormStats
 
 
 def fit_times(models_dir: Path, name: str) -> dict[str, Any]:
@@ -57,7 +55,7 @@ def main() -> None:
         models[name] = get_model_class(name).load(directory)
         times[name] = fit_times(models_dir, name)
 
-    stats = NormStats.from_record(io.read_record(Path(paths.normalised) / "stats.json", StatsFile))
+    stats = read_stats(Path(paths.normalised) / "stats.json")
     request = DemoSet.read(paths.normalised, stats, with_trajectories=False).split("test")
     if len(request) == 0:
         raise ValueError(f"{paths.normalised}/index.parquet: no demo has split 'test'")

@@ -22,12 +22,10 @@ from dvclive import Live
 
 from schemas.params.base import PathsParams, SceneParams
 from schemas.params.train import TrainParams
-from schemas.prep_reports import StatsFile
 from schemas.runs import RunRecord
 from tptraj import io
-from tptraj.data import DemoSet
+from tptraj.data import DemoSet, read_stats
 from tptraj.models.protocol import FitContext, check_scene_axis, get_model_class
-from tptraj.prep.normalise import NormStats
 
 
 def main(argv: list[str]) -> None:
@@ -40,7 +38,7 @@ def main(argv: list[str]) -> None:
     config = io.load_params(f"models.{name}", model_class.config_class)
     check_scene_axis(name, config, io.load_params("scene", SceneParams).up_axis)
 
-    stats = NormStats.from_record(io.read_record(Path(paths.normalised) / "stats.json", StatsFile))
+    stats = read_stats(Path(paths.normalised) / "stats.json")
     normalised = DemoSet.read(paths.normalised, stats)
     source = paths.augmented if model_class.trains_on_augmented else paths.normalised
     train = DemoSet.read(source, stats).split("train")

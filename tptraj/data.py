@@ -14,10 +14,16 @@ import numpy as np
 import pandas as pd
 
 from schemas.demos import IndexRow, SceneRow, TrajectoryRow
+from schemas.prep_reports import StatsFile
 from tptraj import io
 from tptraj.prep.normalise import NormStats
 
 POSE = ["x", "y", "z", "qx", "qy", "qz", "qw"]
+
+
+def read_stats(path: str | Path) -> NormStats:
+    """A `stats.json` (the normalise stage's, or a saved model's copy), validated as StatsFile."""
+    return NormStats.from_record(io.read_record(path, StatsFile))
 
 
 @dataclass(frozen=True)

@@ -170,12 +170,17 @@ def read_record(path: PathLike, model: type[P]) -> P:
     try:
         return model.model_validate(read_json(path))
     except ValidationError as err:
-        first = err.errors()[0]
-        loc = ".".join(str(p) for p in first["loc"]) or "(top level)"
+        loc, problem = _first_error(err)
         raise ValueError(
-            f"{path}: '{loc}': {first['msg']} (got {first.get('input')!r:.80}; "
-            f"expected a {model.__name__})"
+            f"{path}: '{loc or '(top level)'}': {problem}; expected a {model.__name__}"
         ) from err
+
+
+def _first_error(err: ValidationError) -> tuple[str, str]:
+    """(dotted key, "message (got value)") of a validation error's first entry."""
+    first = err.errors()[0]
+    loc = ".".join(str(p) for p in first["loc"])
+    return loc, f"{first['msg']} (got {first.get('input')!r})"
 
 
 def write_text_atomic(path: PathLike, write: Callable[[IO[str]], None]) -> None:
@@ -211,8 +216,5 @@ def load_params(section: str, model: type[P], path: PathLike = "params.yaml") ->
     try:
         return model.model_validate(data)
     except ValidationError as err:
-        first = err.errors()[0]
-        loc = ".".join(str(p) for p in first["loc"])
-        raise ValueError(
-            f"{path}: params '{section}.{loc}': {first['msg']} (got {first.get('input')!r})"
-        ) from err
+        loc, problem = _first_error(err)
+        raise ValueError(f"{path}: params '{section}.{loc}': {problem}") from err

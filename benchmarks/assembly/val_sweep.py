@@ -46,18 +46,15 @@ import yaml
 
 from schemas.params.prep import AugmentParams
 from schemas.params.transformer import TransformerParams
-from schemas.prep_reports import StatsFile
-from tptraj import io
 from tptraj.benchmark import transformer_entry
 from tptraj.cli import positive_int
-from tptraj.data import DemoSet
+from tptraj.data import DemoSet, read_stats
 from tptraj.geometry import axis_vector, ndq
 from tptraj.importers import scenes_frame
 from tptraj.models.ensemble import ensemble_mean
 from tptraj.models.reference import RidgeBaseline, object_features
 from tptraj.models.transformer import TPTransformer
 from tptraj.prep.augment import augment_demos
-from tptraj.prep.normalise import NormStats
 
 HERE = Path(__file__).resolve().parent
 XYZ, QUAT = ["x", "y", "z"], ["qx", "qy", "qz", "qw"]
@@ -244,7 +241,7 @@ def main() -> None:
     rows = []
     for seed in (int(s) for s in args.seeds.split(",")):
         run = HERE / params["benchmark"]["runs"] / str(seed) / "data" / "normalised"
-        stats = NormStats.from_record(io.read_record(run / "stats.json", StatsFile))
+        stats = read_stats(run / "stats.json")
         normalised = without_objects(
             without_orientation(DemoSet.read(run, stats), position_only), dropped
         )

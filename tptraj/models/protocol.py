@@ -24,9 +24,8 @@ import numpy as np
 import pandas as pd
 from pydantic import BaseModel
 
-from schemas.prep_reports import StatsFile
 from tptraj import io
-from tptraj.data import DemoSet
+from tptraj.data import DemoSet, read_stats
 from tptraj.geometry import quat_normalise
 from tptraj.prep.normalise import NormStats
 
@@ -136,7 +135,7 @@ class TrajectoryModel(ABC):
                 f"{d / 'config.json'}: model is {meta.get('model')!r}, expected {cls.name!r}"
             )
         model = cls(cls.config_class.model_validate(meta["config"]))
-        model.stats_ = NormStats.from_record(io.read_record(d / "stats.json", StatsFile))
+        model.stats_ = read_stats(d / "stats.json")
         model._load_state(d)
         model.fitted_ = True
         return model

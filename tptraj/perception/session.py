@@ -262,12 +262,13 @@ def fit_demos(
         did = demo.demo_id
         rep: dict[str, Any] = {"objects": {}}
         per_demo[did] = rep
+        logged = tracks[did]  # one entry per tracker row, as the file has them
         rep["gripper"] = {
-            "rows": len(tracks[did].valid),
-            "valid_rows": int(tracks[did].valid.sum()),
-            "high_error_rows": tracks[did].n_high_error,
+            "rows": len(logged.valid),
+            "valid_rows": int(logged.valid.sum()),
+            "high_error_rows": logged.n_high_error,
         }
-        track, rep["gripper"]["clock"] = on_camera_frames(tracks[did], params)
+        track, rep["gripper"]["clock"] = on_camera_frames(logged, params)
         n = len(track.valid)
         if not track.valid.any():
             dropped.append({"demo_id": did, "reason": "no_valid_tracker_row"})
