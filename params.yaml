@@ -90,11 +90,16 @@ train:
 # DLC 2D → 3D markers (formats.md §3 method A); schemas/params/perception.py TriangulateParams.
 triangulate:
   pcutoff: 0.6
+  # a view with both DLC's raw and _filtered CSV of one scorer: which to read
+  dlc_output: filtered
   max_epipolar_px: 12.0
   max_reproj_px: 10.0
   min_depth_mm: 300.0
   max_depth_mm: 3000.0
   allow_truncate: false
+  # temporal continuity: off the line between the previous and next points by more than this
+  max_jump_mm: 60.0
+  continuity_frames: 3
 
 # Template fitting, initial object poses, gripper gaps; schemas/params/perception.py FitPosesParams.
 fit_poses:

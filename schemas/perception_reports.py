@@ -24,6 +24,7 @@ class PointCounts(JsonRecord):
     cheirality: int = Field(ge=0)
     depth_range: int = Field(ge=0)
     reprojection: int = Field(ge=0)
+    continuity: int = Field(ge=0)
 
 
 class NormalisedCounts(JsonRecord):
@@ -39,6 +40,8 @@ class NormalisedCounts(JsonRecord):
 class TriangulateDemo(JsonRecord):
     frames: int = Field(ge=0)
     frames_truncated: int = Field(ge=0)
+    # the DLC file read for each view (dlc.find_dlc_file)
+    files: dict[Literal["left", "right"], str]
     points: PointCounts
     points_by_individual: dict[str, PointCounts]
     normalised_missing: dict[str, NormalisedCounts]

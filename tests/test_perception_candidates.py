@@ -162,6 +162,18 @@ def test_individual_of_several_types_is_an_error(tmp_path: Path) -> None:
     }
 
 
+def test_a_listed_instance_with_an_unknown_bodypart_names_the_dlc_file(tmp_path: Path) -> None:
+    syn.write_session(tmp_path)
+    templates = read_templates(tmp_path / "session" / "templates.json")
+    keys = [("cup1", m) for m in NAMES] + [("cup1", "handle")]
+    with pytest.raises(
+        DlcFormatError,
+        match=r"d00-left\.csv: bodyparts header row: individual 'cup1' \(type 'cup' in "
+        r"demos\.csv\) has bodypart 'handle', expected markers of its template",
+    ):
+        individual_pools("d00-left.csv", keys, _demo(tmp_path, "cup1=cup"), templates)
+
+
 def _demo(tmp_path: Path, individuals: str) -> DemoEntry:
     path = tmp_path / "demos.csv"
     path.write_text(f"demo_id,task,individuals,notes\nd00,pick,{individuals},\n")

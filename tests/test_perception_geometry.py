@@ -47,10 +47,12 @@ from tptraj.perception.triangulate import (
     CHEIRALITY,
     DEPTH,
     EPIPOLAR,
+    JUMP,
     MISSING_LEFT,
     OK,
     REPROJ,
     TriangulationChecks,
+    continuity_outliers,
     markers_frame,
     triangulate_views,
 )
@@ -126,6 +128,37 @@ def test_triangulation_rejections_by_reason() -> None:
     assert tri.status[3, 0] == REPROJ and np.isnan(tri.reproj_px[3, 0])
     table = markers_frame("d", left.frames, left.keys, tri)
     assert table["frame"].tolist() == [0, 5]  # rejected points are never rows
+
+
+def test_continuity_rejects_spikes_not_fast_steady_motion() -> None:
+    # one keypoint moving 80 mm a frame (1 m/s at 12.5 Hz), stopping dead at frame 12
+    frames = np.array([0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 20, 21])
+    x = np.minimum(frames, 12) * 80.0
+    points = np.stack([x, np.zeros_like(x), np.full_like(x, 1000.0)], axis=1)[:, None, :]
+    points[5, 0, 2] += 150.0  # a wrong match along the epipolar line: depth off
+    points[8, 0, 2] += 61.0  # just past the limit; its neighbours' lines bend by only 30.5
+    points[15, 0, 2] += 500.0  # after a 6-frame gap and before the track's end: not judged
+    ok = np.ones((len(frames), 1), dtype=bool)
+    ok[10] = False  # a missing point: its neighbours are compared across it (2 frames)
+    flagged = continuity_outliers(frames, points, ok, max_jump_mm=60.0, window=3)
+    # frame 5's neighbours 4 and 6 lie 75 mm off their bent lines, but the spike goes first
+    assert np.flatnonzero(flagged[:, 0]).tolist() == [5, 8]
+    assert not continuity_outliers(frames, points, ok, max_jump_mm=160.0, window=3).any()
+    # with a 1-frame window the gap at frame 10 leaves frames 9 and 11 unjudged: same answer
+    assert np.flatnonzero(continuity_outliers(frames, points, ok, 60.0, 1)[:, 0]).tolist() == [
+        5,
+        8,
+    ]
+
+
+def test_triangulation_rejects_a_depth_jump_that_reprojects_perfectly() -> None:
+    pts = np.column_stack([np.linspace(-100, 100, 9), np.zeros(9), np.full(9, 1000.0)])
+    pts[4, 2] = 1250.0  # consistent in both views: passes epipolar and reprojection checks
+    left, right = _tables(pts)
+    assert (triangulate_views(CALIB, left, right, CHECKS).status == OK).all()
+    tri = triangulate_views(CALIB, left, right, replace(CHECKS, max_jump_mm=60.0))
+    assert tri.status[:, 0].tolist() == [OK] * 4 + [JUMP] + [OK] * 4
+    assert tri.counts()["continuity"] == 1 and np.isnan(tri.points[4]).all()
 
 
 def test_triangulation_noise_matches_the_stereo_depth_formula(rng: np.random.Generator) -> None:

@@ -54,6 +54,8 @@ def perceived(small_lab: Any) -> dict[str, Any]:
     faulty = set(td.loc[td["faulty"], "demo_id"])
     return {
         "session": session,
+        "pairs": pairs,
+        "truth_markers": tm,
         "markers": markers,
         "tri_report": tri_report,
         "scenes": scenes,
@@ -96,6 +98,25 @@ def test_marker_error_matches_the_stereo_depth_formula(perceived: dict[str, Any]
     # absolute figures at ~0.9 m, 2 px: σ_Z ≈ 13 mm -> median ≈ 8.8 mm (measured 8.9, p95 29)
     assert 7.0 < s["markers_clean_median_mm"] < 11.0
     assert s["markers_median_mm"] < 11.0 and s["markers_p95_mm"] < 40.0
+
+
+def test_continuity_check_rejects_wrong_matches_not_good_points(
+    perceived: dict[str, Any],
+) -> None:
+    off = TriangulateParams(max_jump_mm=None)
+    markers_off, _ = triangulate_demos(perceived["pairs"], perceived["session"].calibration, off)
+    wrong = {}
+    for name, markers in (("off", markers_off), ("on", perceived["markers"])):
+        mk = qc.marker_errors(markers, perceived["truth_markers"])
+        clean = (mk["state_left"] == "visible") & (mk["state_right"] == "visible")
+        wrong[name] = (int((~clean).sum()), int(clean.sum()), int((mk["err_mm"] > 50).sum()))
+    rejected = perceived["tri_report"]["totals"]["continuity"]
+    assert rejected == len(markers_off) - len(perceived["markers"]) > 0
+    # measured on this lab: 73 % of the outliers and swaps that pass the other checks caught
+    # (675 -> 183), 0.08 % of the clean points lost (29), points > 50 mm off 578 -> 91
+    assert wrong["on"][0] < 0.4 * wrong["off"][0]
+    assert wrong["off"][1] - wrong["on"][1] < 0.002 * wrong["off"][1]
+    assert wrong["on"][2] < 0.3 * wrong["off"][2]
 
 
 def test_quirks_never_produce_a_point(perceived: dict[str, Any]) -> None:

@@ -110,6 +110,32 @@ def test_a_file_without_a_dlc_name_is_found_with_a_warning(tmp_path: Path) -> No
         find_dlc_file(tmp_path, "left")
 
 
+def test_a_scorers_raw_and_filtered_outputs_pick_one(tmp_path: Path) -> None:
+    stem = "d1-leftDLC_resnet50_taskJan1shuffle1_1000"
+    raw, filtered = tmp_path / f"{stem}.csv", tmp_path / f"{stem}_filtered.csv"
+    raw.write_text(_dlc_text())
+    filtered.write_text(_dlc_text())
+    assert find_dlc_file(tmp_path, "left") == filtered
+    assert find_dlc_file(tmp_path, "left", prefer="unfiltered") == raw
+    # two scorers are still ambiguous
+    other = tmp_path / "d1-leftDLC_resnet101_taskJan1shuffle1_5000.csv"
+    other.write_text(_dlc_text())
+    with pytest.raises(FileNotFoundError, match=r"exactly one DLC CSV.*found \["):
+        find_dlc_file(tmp_path, "left")
+
+
+def test_hdf5_only_output_asks_for_the_csv(tmp_path: Path) -> None:
+    (tmp_path / "d1-leftDLC_resnet50_taskJan1shuffle1_1000_filtered.h5").write_bytes(b"")
+    with pytest.raises(
+        FileNotFoundError,
+        match=r"left view has DeepLabCut HDF5 output only.*"
+        r"analyze_videos_converth5_to_csv",
+    ):
+        find_dlc_file(tmp_path, "left")
+    with pytest.raises(FileNotFoundError, match=r"exactly one DLC CSV"):
+        find_dlc_file(tmp_path, "right")
+
+
 @needs_real
 def test_real_stereo_pair_and_dlc_named_files(tmp_path: Path) -> None:
     for p in REAL_FILES:
@@ -189,6 +215,10 @@ DLC_REJECTS = [
         r"row 3 column 5: duplicate \(individual, bodypart\) \('cup1', 'a'\)",
     ),
     ("index_not_integer", _set(6, 1, "1.5"), r"row 6 column 1: index not integer"),
+    # an integer-valued float is not an integer index either, on the fast (all-numeric) path
+    ("index_float", _set(6, 1, "1.0"), r"row 6 column 1: index not integer"),
+    # ... and a text cell elsewhere is blamed, not the clean index
+    ("text_cell_blamed", _set(6, 3, "n/a"), r"row 6 column 3: expected a number or an empty"),
     (
         "index_not_increasing",
         _set(7, 1, "1"),

@@ -18,8 +18,17 @@ class TriangulateParams(ParamsSection):
     max_reproj_px: float = Field(default=10.0, gt=0)
     min_depth_mm: float = Field(default=300.0, gt=0)
     max_depth_mm: float = Field(default=3000.0, gt=0)
+    # which of one scorer's DLC outputs to read when a view has both the raw `….csv` and
+    # `filterpredictions`' `…_filtered.csv` (the lab reads the filtered ones, formats.md §1.1)
+    dlc_output: Literal["filtered", "unfiltered"] = "filtered"
     # accept left/right files whose frame counts differ by more than 1 (common frames kept)
     allow_truncate: bool = False
+    # temporal continuity (formats.md §3): a point farther than this from the line between its
+    # keypoint's previous and next accepted points, each within continuity_frames frames, is
+    # rejected; null turns the check off. A hand at 1 m/s moves 80 mm a frame at 12.5 Hz, but
+    # steadily: a stop that abrupt bends the line by ~40 mm, a wrong match by 100 mm or more.
+    max_jump_mm: float | None = Field(default=60.0, gt=0)
+    continuity_frames: int = Field(default=3, ge=1)
 
     @model_validator(mode="after")
     def _depth_order(self) -> TriangulateParams:

@@ -67,10 +67,14 @@ def match_dlc_name(name: str) -> tuple[str, str] | None:
     return (m.group(1), m.group(2)) if m else None
 
 
-def find_dlc_file(directory: Path, view: str) -> Path:
+def find_dlc_file(directory: Path, view: str, prefer: str = "filtered") -> Path:
     """`<dir>/<view>.csv`, else the one DLC-named CSV whose video stem ends in `-<view>`, else
     (with a warning: formats.md §1.1, the lab's combined `markers_trajectory_<view>_2d.csv`
-    match no DLC name) the one other CSV whose name has `<view>` as a word."""
+    match no DLC name) the one other CSV whose name has `<view>` as a word.
+
+    prefer: "filtered" or "unfiltered", which of one scorer's two outputs to read when the view
+    has both DeepLabCut's raw `….csv` and `filterpredictions`' `…_filtered.csv`.
+    """
     plain = directory / f"{view}.csv"
     if plain.exists():
         return plain
@@ -88,10 +92,31 @@ def find_dlc_file(directory: Path, view: str) -> Path:
             stacklevel=2,
         )
         return loose[0]
+    filtered = [p for p in hits if p.stem.endswith("_filtered")]
+    if len(hits) == 2 and len(filtered) == 1:
+        raw = next(p for p in hits if p not in filtered)
+        if raw.stem + "_filtered" == filtered[0].stem:  # one scorer's raw and filtered output
+            return filtered[0] if prefer == "filtered" else raw
+    if not hits:
+        h5 = [
+            p.name
+            for p in sorted(directory.glob("*.h5"))
+            if (m := match_dlc_name(p.name)) and m[0].endswith(f"-{view}")
+        ]
+        if h5:
+            # pandas reads DLC's HDF5 through PyTables, which keeps the column labels as
+            # pickled attributes: the project loads no pickle, so the CSV is the input
+            raise FileNotFoundError(
+                f"{directory}: the {view} view has DeepLabCut HDF5 output only ({h5}); "
+                "expected its CSV beside it (DeepLabCut writes one with analyze_videos(..., "
+                "save_as_csv=True), or converts the h5 of a folder of videos with "
+                "deeplabcut.analyze_videos_converth5_to_csv(<video folder>, videotype))"
+            )
     if len(hits) != 1:
         raise FileNotFoundError(
             f"{directory}: expected {view}.csv or exactly one DLC CSV named "
-            f"'<demo_id>-{view}DLC_…csv', found {[p.name for p in hits]}"
+            f"'<demo_id>-{view}DLC_…csv' (or one scorer's raw and _filtered pair), found "
+            f"{[p.name for p in hits]}"
         )
     return hits[0]
 
@@ -252,6 +277,8 @@ def _read_body(
             )
     # fast path: the C parser reads clean numeric files directly; any oddity (a text cell)
     # falls back to the string path, which names the offending cell
+    # falls back to the string path; the index is read as text in both, so `1.0` is refused
+    # (formats.md §1.6: index not integer) whichever path reads the file
     try:
         fast = pd.read_csv(
             path,
@@ -259,13 +286,13 @@ def _read_body(
             skiprows=n_head,
             na_values=[""],
             keep_default_na=False,
-            dtype=np.float64,
+            dtype={0: str, **{c: np.float64 for c in range(1, width)}},
             engine="c",
         )
         if fast.shape[1] == width:
-            idx = fast.iloc[:, 0].to_numpy()
-            if np.isfinite(idx).all() and (idx == np.round(idx)).all() and (idx >= 0).all():
-                frames = idx.astype(np.int64)
+            idx = fast.iloc[:, 0].astype(str).str.strip()
+            if idx.str.fullmatch(r"\d+").all():
+                frames = idx.to_numpy().astype(np.int64)
                 _check_increasing(name, n_head, frames)
                 return frames, fast.iloc[:, 1:].to_numpy(dtype=np.float64)
     except (ValueError, pd.errors.ParserError):

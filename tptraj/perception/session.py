@@ -107,7 +107,8 @@ def individual_pools(
 ) -> dict[str, list[str]]:
     """Which DLC individuals of a file are alternative detections of which listed instance.
 
-    A DLC individual not listed in demos.csv is of type t when its bodyparts are all markers of
+    A listed instance's bodyparts must all be markers of its type's template. A DLC individual
+    not listed in demos.csv is of type t when its bodyparts are all markers of
     t's template, t one of the demo's types. If t has one listed instance, every such individual
     is pooled into it (with the instance's own columns, if any); with several listed instances the
     assignment is ambiguous and raises. Individuals of no demo type stay unused.
@@ -119,6 +120,14 @@ def individual_pools(
     by_type: dict[str, list[str]] = {}
     for ind in parts:  # file order
         if ind in demo.individuals:
+            template = templates[demo.individuals[ind]]
+            unknown = sorted(parts[ind] - template.keys())
+            if unknown:  # caught here, where the file can be named, not in fit_poses
+                raise DlcFormatError(
+                    f"{path}: bodyparts header row: individual {ind!r} (type "
+                    f"{demo.individuals[ind]!r} in demos.csv) has bodypart {unknown[0]!r}, "
+                    f"expected markers of its template: one of {sorted(template)}"
+                )
             continue
         fits = [t for t in types if parts[ind] <= templates[t].keys()]
         if len(fits) > 1:
@@ -155,8 +164,8 @@ def read_stereo_pair(
     or None to read `<raw>/session/templates.json`."""
     d = Path(raw) / demo.demo_id
     size = (calib.image_width, calib.image_height)
-    left = read_dlc_csv(find_dlc_file(d, "left"), params.pcutoff, size)
-    right = read_dlc_csv(find_dlc_file(d, "right"), params.pcutoff, size)
+    left = read_dlc_csv(find_dlc_file(d, "left", params.dlc_output), params.pcutoff, size)
+    right = read_dlc_csv(find_dlc_file(d, "right", params.dlc_output), params.pcutoff, size)
     left, right, dropped = check_stereo_pair(left, right, params.allow_truncate)
     if templates is None:
         templates = read_templates(Path(raw) / "session" / "templates.json")
@@ -180,7 +189,12 @@ def triangulate_demos(
     entries normalised to missing per view, frames dropped by truncation, DLC individuals
     pooled into each instance)."""
     checks = TriangulationChecks(
-        params.max_epipolar_px, params.max_reproj_px, params.min_depth_mm, params.max_depth_mm
+        params.max_epipolar_px,
+        params.max_reproj_px,
+        params.min_depth_mm,
+        params.max_depth_mm,
+        params.max_jump_mm,
+        params.continuity_frames,
     )
     tables, per_demo = [], {}
     totals: dict[str, int] = {}
@@ -192,6 +206,7 @@ def triangulate_demos(
         per_demo[demo_id] = {
             "frames": len(pair.left.frames),
             "frames_truncated": pair.frames_truncated,
+            "files": {"left": Path(pair.left.path).name, "right": Path(pair.right.path).name},
             "points": counts,
             "points_by_individual": {
                 ind: tri.counts(np.array([k[0] == ind for k in pair.left.keys]))

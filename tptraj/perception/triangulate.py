@@ -5,8 +5,9 @@ triangulated with P1 = [I|0], P2 = [R|T], so points come out in the *physical* l
 frame (mm). Among the candidates of a keypoint above the likelihood cut-off (the reader has
 already made the others missing), the left/right pair with the smallest epipolar distance is
 taken. Each point is then checked: epipolar distance, cheirality (Z > 0 in both cameras),
-depth range and reprojection error in both views; a failed point is counted by reason and
-never written. Everything is vectorised over frames × keypoints × candidate pairs.
+depth range, reprojection error in both views and temporal continuity; a failed point is
+counted by reason and never written. Everything but the continuity check, which walks each
+keypoint's track, is vectorised over frames × keypoints × candidate pairs.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from tptraj.perception.calibration import StereoCalibration
 from tptraj.perception.dlc import DlcTable
 
 # status codes per (frame, keypoint); index into REASONS
-OK, MISSING_LEFT, MISSING_RIGHT, MISSING_BOTH, EPIPOLAR, CHEIRALITY, DEPTH, REPROJ = range(8)
+OK, MISSING_LEFT, MISSING_RIGHT, MISSING_BOTH, EPIPOLAR, CHEIRALITY, DEPTH, REPROJ, JUMP = range(9)
 REASONS = (
     "ok",
     "missing_left",
@@ -32,15 +33,20 @@ REASONS = (
     "cheirality",
     "depth_range",
     "reprojection",
+    "continuity",
 )
 
 
 @dataclass(frozen=True)
 class TriangulationChecks:
+    """Per-point limits (TriangulateParams). max_jump_mm None: no continuity check."""
+
     max_epipolar_px: float
     max_reproj_px: float
     min_depth_mm: float
     max_depth_mm: float
+    max_jump_mm: float | None = None
+    continuity_frames: int = 3
 
 
 @dataclass(frozen=True)
@@ -155,7 +161,48 @@ def triangulate_views(
         idx = np.argwhere(todo)[good]
         pts[idx[:, 0], idx[:, 1]] = X[good]
         reproj[idx[:, 0], idx[:, 1]] = err[good]
+    if checks.max_jump_mm is not None:
+        jump = continuity_outliers(
+            left.frames, pts, status == OK, checks.max_jump_mm, checks.continuity_frames
+        )
+        status[jump] = JUMP
+        pts[jump], reproj[jump] = np.nan, np.nan
     return Triangulated(pts, reproj, np.where(np.isfinite(epi_best), epi_best, np.nan), lik, status)
+
+
+def continuity_outliers(
+    frames: np.ndarray, points: FloatArray, ok: np.ndarray, max_jump_mm: float, window: int
+) -> np.ndarray:
+    """(F, K) bool: accepted points that leave their keypoint's track (formats.md §3: a wrong
+    match along the epipolar line reprojects perfectly but ruins depth).
+
+    frames: (F,) frame numbers; points: (F, K, 3) mm; ok: (F, K) the points to check. A point is
+    compared with the straight line between the keypoint's previous and next accepted points,
+    each at most `window` frames away, so steady motion of any speed passes; it is rejected when
+    it lies more than `max_jump_mm` from that line. The worst point of a neighbourhood goes
+    first and the rest are judged again without it, so one spike does not condemn the good
+    neighbours whose lines it bends. A point without an accepted neighbour on both sides (a
+    track's ends, beside gaps) is not judged: nothing says which side is wrong (extrapolating
+    there rejected more good points than bad ones in the synthetic lab: motion starts and
+    stops where tracks break); a wrong point there can still bend its neighbour's line.
+    """
+    out = np.zeros(ok.shape, dtype=bool)
+    for k in range(ok.shape[1]):
+        rows = np.flatnonzero(ok[:, k])
+        while len(rows) >= 3:
+            f, p = frames[rows].astype(np.float64), points[rows, k]
+            step = np.diff(f)
+            inner = (step[:-1] <= window) & (step[1:] <= window)
+            w = (f[1:-1] - f[:-2]) / (f[2:] - f[:-2])
+            line = p[:-2] + w[:, None] * (p[2:] - p[:-2])
+            dev = np.where(inner, np.linalg.norm(p[1:-1] - line, axis=1), 0.0)
+            dev = np.concatenate([[0.0], dev, [0.0]])  # (n,) one per accepted point
+            worst = (dev > max_jump_mm) & (dev >= np.roll(dev, 1)) & (dev >= np.roll(dev, -1))
+            if not worst.any():
+                break
+            out[rows[worst], k] = True
+            rows = rows[~worst]
+    return out
 
 
 def markers_frame(
