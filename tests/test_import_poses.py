@@ -136,20 +136,20 @@ def test_time_column_orders_steps_without_step_column(rng):
         ),
         (
             lambda s, t, d: (s, t.assign(y=t["y"].where(t.index != 7, np.nan)), d),
-            r"trajectories.csv: row 7, column 'y': expected a finite number",
+            r"trajectories.csv: row 9, column 'y': expected a finite number",
         ),
         (
             lambda s, t, d: (s, t.assign(x=t["x"].astype(object).where(t.index != 3, "abc")), d),
-            r"row 3, column 'x': expected a finite number, got 'abc'",
+            r"row 5, column 'x': expected a finite number, got 'abc'",
         ),
         (
             lambda s, t, d: (s.assign(qw=s["qw"].where(s.index != 2, 0.5)), t, d),
-            r"scenes.csv: row 2, columns .*expected a unit quaternion",
+            r"scenes.csv: row 4, columns .*expected a unit quaternion",
         ),
         (lambda s, t, d: (s, t[t["step"] != 2], d), r"column 'step': expected step 2 .*got 3"),
         (
             lambda s, t, d: (s, pd.concat([t, t.iloc[[0]]], ignore_index=True), d),
-            r"trajectories.csv: row 15, column 'step': value 0 repeats within demo 'd0'",
+            r"trajectories.csv: row 17, column 'step': value 0 repeats within demo 'd0'",
         ),
         (
             lambda s, t, d: (s, t, d.iloc[:2]),
@@ -161,7 +161,7 @@ def test_time_column_orders_steps_without_step_column(rng):
         ),
         (
             lambda s, t, d: (s, t, d.assign(split=["train", "valid", "test"])),
-            r"demos.csv: row 1, column 'split': expected one of .* got 'valid'",
+            r"demos.csv: row 3, column 'split': expected one of .* got 'valid'",
         ),
         (
             lambda s, t, d: (s.drop(index=5), t, d),
@@ -169,15 +169,34 @@ def test_time_column_orders_steps_without_step_column(rng):
         ),
         (
             lambda s, t, d: (s.assign(demo_id=s["demo_id"].where(s.index != 0, "")), t, d),
-            r"scenes.csv: row 0, column 'demo_id': expected a non-empty string",
+            r"scenes.csv: row 2, column 'demo_id': expected a non-empty string",
         ),
     ],
 )
 def test_bad_files_name_file_row_column(rng, edit, message):
+    """Rows as the file counts them: data position i of a CSV is its line i + 2."""
     scenes, traj, demos = edit(*_dataset(rng))
     names = {"scenes": "scenes.csv", "trajectories": "trajectories.csv", "demos": "demos.csv"}
     with pytest.raises(DatasetFormatError, match=message):
         import_pose_level(scenes, traj, demos, ImportPosesParams(), names)
+
+
+def test_row_numbers_are_the_files_own(tmp_path, rng):
+    scenes, traj, demos = _dataset(rng)
+    traj.loc[7, "y"] = np.nan
+    tables = (("scenes", scenes), ("trajectories", traj), ("demos", demos))
+    for name, df in tables:
+        df.to_csv(tmp_path / f"{name}.csv", index=False)
+    lines = (tmp_path / "trajectories.csv").read_text().splitlines()
+    assert lines[9 - 1].split(",")[list(traj.columns).index("y")] == ""  # line 9 holds the NaN
+    with pytest.raises(DatasetFormatError, match=r"trajectories\.csv: row 9, column 'y'"):
+        read_pose_level(tmp_path, ImportPosesParams())
+    for name, df in tables:
+        (tmp_path / f"{name}.csv").unlink()
+        df.to_parquet(tmp_path / f"{name}.parquet", index=False)
+    # Parquet rows count from 1: data position 7 is row 8
+    with pytest.raises(DatasetFormatError, match=r"trajectories\.parquet: row 8, column 'y'"):
+        read_pose_level(tmp_path, ImportPosesParams())
 
 
 def test_no_demos_file_needs_a_task(rng):

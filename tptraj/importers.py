@@ -37,6 +37,12 @@ class DatasetFormatError(ValueError):
     """A dataset file breaks its format. The message names file, row, column and expectation."""
 
 
+def _row(name: str, position: int) -> str:
+    """The row of a table's 0-based data position as its file counts it: a CSV's line (the
+    header is row 1), a Parquet file's 1-based row."""
+    return f"row {position + (2 if name.lower().endswith('.csv') else 1)}"
+
+
 @dataclass(frozen=True)
 class ImportResult:
     """Tables in the SceneRow / TrajectoryRow / IndexRow layouts, and what the import did."""
@@ -65,7 +71,7 @@ def _strings(df: pd.DataFrame, column: str, name: str) -> np.ndarray:
     if bad.any():
         row = int(np.flatnonzero(bad)[0])
         raise DatasetFormatError(
-            f"{name}: row {row}, column '{column}': expected a non-empty "
+            f"{name}: {_row(name, row)}, column '{column}': expected a non-empty "
             f"string, got {values[row]!r}"
         )
     return np.asarray([v.strip() for v in values], dtype=object)
@@ -81,7 +87,7 @@ def _numbers(df: pd.DataFrame, columns: list[str], name: str) -> np.ndarray:
         if bad.any():
             row = int(np.flatnonzero(bad)[0])
             raise DatasetFormatError(
-                f"{name}: row {row}, column '{column}': expected a finite "
+                f"{name}: {_row(name, row)}, column '{column}': expected a finite "
                 f"number, got {raw.iloc[row]!r}"
             )
         out[:, j] = values
@@ -95,7 +101,7 @@ def _unit_quaternions(q: np.ndarray, name: str) -> np.ndarray:
     if bad.any():
         row = int(np.flatnonzero(bad)[0])
         raise DatasetFormatError(
-            f"{name}: row {row}, columns {QUAT}: expected a unit quaternion (scalar-last, "
+            f"{name}: {_row(name, row)}, columns {QUAT}: expected a unit quaternion (scalar-last, "
             f"|norm - 1| <= {QUAT_NORM_TOL}), got {q[row].tolist()} with norm {norm[row]:.6f}"
         )
     return q / norm[:, None]
@@ -205,7 +211,7 @@ def _pose_level_steps(
         if np.any(step_f != np.round(step_f)) or np.any(step_f < 0):
             row = int(np.flatnonzero((step_f != np.round(step_f)) | (step_f < 0))[0])
             raise DatasetFormatError(
-                f"{name}: row {row}, column 'step': expected an integer "
+                f"{name}: {_row(name, row)}, column 'step': expected an integer "
                 f">= 0, got {traj['step'].iloc[row]!r}"
             )
         key = step_f
@@ -223,7 +229,7 @@ def _pose_level_steps(
         row = int(order[np.flatnonzero(dup)[0] + 1])
         col = "step" if "step" in traj.columns else "t"
         raise DatasetFormatError(
-            f"{name}: row {row}, column '{col}': value "
+            f"{name}: {_row(name, row)}, column '{col}': value "
             f"{traj[col].iloc[row]} repeats within demo {demo[row]!r} "
             "(expected unique values)"
         )
@@ -235,7 +241,8 @@ def _pose_level_steps(
         if gap.any():
             i = int(np.flatnonzero(gap)[0])
             raise DatasetFormatError(
-                f"{name}: row {int(order[i])}, column 'step': expected step {int(position[i])} "
+                f"{name}: {_row(name, int(order[i]))}, column 'step': expected step "
+                f"{int(position[i])} "
                 f"(steps 0..n-1 without gaps per demo {demo_s[i]!r}), got {int(key_s[i])}"
             )
     if "t" in traj.columns:
@@ -244,7 +251,7 @@ def _pose_level_steps(
         back = np.flatnonzero((np.diff(t) < 0) & same)
         if back.size:
             raise DatasetFormatError(
-                f"{name}: row {int(order[back[0] + 1])}, column 't': time "
+                f"{name}: {_row(name, int(order[back[0] + 1]))}, column 't': time "
                 f"goes backwards within demo {demo_s[back[0]]!r}"
             )
     else:
@@ -289,7 +296,7 @@ def import_pose_level(
     if dup.any():
         row = int(np.flatnonzero(dup)[0])
         raise DatasetFormatError(
-            f"{nm['scenes']}: row {row}: (demo_id, individual) = "
+            f"{nm['scenes']}: {_row(nm['scenes'], row)}: (demo_id, individual) = "
             f"({s_demo[row]!r}, {s_ind[row]!r}) appears twice"
         )
 
@@ -318,7 +325,7 @@ def import_pose_level(
             if bad.any():
                 row = int(np.flatnonzero(bad)[0])
                 raise DatasetFormatError(
-                    f"{nm['demos']}: row {row}, column 'split': expected "
+                    f"{nm['demos']}: {_row(nm['demos'], row)}, column 'split': expected "
                     f"one of {list(SPLITS)}, got {d_split[row]!r}"
                 )
         else:
@@ -327,7 +334,8 @@ def import_pose_level(
         if dup.any():
             row = int(np.flatnonzero(dup)[0])
             raise DatasetFormatError(
-                f"{nm['demos']}: row {row}, column 'demo_id': {d_id[row]!r} appears twice"
+                f"{nm['demos']}: {_row(nm['demos'], row)}, column 'demo_id': "
+                f"{d_id[row]!r} appears twice"
             )
         listed = list(d_id)
     else:
