@@ -52,6 +52,10 @@ class ArtifactRow(BaseModel):
     quaternions: ClassVar[tuple[tuple[str, str, str, str], ...]] = ()
     # (group column, step column): per group the steps must be exactly 0..n-1 in order.
     contiguous: ClassVar[tuple[str, str] | None] = None
+    # With `contiguous`: the quaternion groups must be sign-continuous along each group's steps
+    # (q·q_prev >= 0, design.md §2), since q and −q are one rotation and a flip breaks any loss,
+    # interpolation or mean taken along the trajectory.
+    sign_continuous: ClassVar[bool] = False
 
 
 @dataclass(frozen=True)
@@ -268,6 +272,26 @@ def _check_table_rules(df: pd.DataFrame, model: type[ArtifactRow], name: str) ->
                     f"{name}: column '{group_col}' row {row}: rows of {dup_group!r} are not "
                     "contiguous (sort by group then step)"
                 )
+            if model.sign_continuous:
+                _check_sign_continuity(df, model, name, new_group)
+
+
+def _check_sign_continuity(
+    df: pd.DataFrame, model: type[ArtifactRow], name: str, new_group: np.ndarray
+) -> None:
+    """new_group: (n,) True where a row starts its group (rows already grouped and in order)."""
+    group_col = model.contiguous[0] if model.contiguous else ""
+    for group in model.quaternions:
+        q = df[list(group)].to_numpy(dtype=np.float64)
+        dot = np.einsum("ij,ij->i", q[1:], q[:-1])
+        bad = (dot < 0) & ~new_group[1:]
+        if bad.any():
+            row = int(np.flatnonzero(bad)[0]) + 1
+            raise ContractError(
+                f"{name}: columns {list(group)} row {row}: the quaternion flips sign from the "
+                f"previous step of {df[group_col].iloc[row]!r} (q·q_prev = {dot[row - 1]:.6f}; "
+                "expected sign-continuous along each trajectory, q·q_prev >= 0)"
+            )
 
 
 def coerce_frame(df: pd.DataFrame, model: type[ArtifactRow]) -> pd.DataFrame:

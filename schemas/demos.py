@@ -57,6 +57,7 @@ class TrajectoryRow(ArtifactRow):
     primary_key: ClassVar[tuple[str, ...]] = ("demo_id", "step")
     quaternions: ClassVar[tuple[tuple[str, str, str, str], ...]] = (QUAT_COLUMNS,)
     contiguous: ClassVar[tuple[str, str] | None] = ("demo_id", "step")
+    sign_continuous: ClassVar[bool] = True
 
     demo_id: str = Field(min_length=1)
     step: int = Field(ge=0)

@@ -126,6 +126,20 @@ def test_message_names_artifact() -> None:
         validate_frame(trajectory().assign(y=np.nan), TrajectoryRow, "data/x.parquet")
 
 
+def test_sign_flip_along_a_trajectory_rejected() -> None:
+    df = trajectory(2, 4)
+    # the first step of a demo may have either sign: d1 starts at −q after d0 ends at q
+    df.loc[df.demo_id == "d1", "qw"] = -1.0
+    validate_frame(df, TrajectoryRow)
+    df.loc[6, "qw"] = 1.0  # d1, step 2: −q → q is the same rotation but a sign flip
+    with pytest.raises(
+        ContractError,
+        match=r"columns \['qx', 'qy', 'qz', 'qw'\] row 6: the quaternion flips sign from the "
+        r"previous step of 'd1' \(q·q_prev = -1\.000000",
+    ):
+        validate_frame(df, TrajectoryRow, "trajectories")
+
+
 def test_interleaved_groups_rejected() -> None:
     df = trajectory(2, 2)
     df = pd.concat([df.iloc[[0]], df.iloc[[2, 3]], df.iloc[[1]]], ignore_index=True)
