@@ -12,29 +12,18 @@ prints the scoreboard. Never branches on a model's name: it loops over the regis
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
-import matplotlib.pyplot as plt
 import numpy as np
 
 from schemas.contract import validate_frame
 from schemas.eval import AdeRow, MetricsFile, PredictionRow
 from schemas.params.base import PathsParams
 from schemas.params.evaluate import EvaluateParams
-from schemas.runs import RunRecord
 from tptraj import io
 from tptraj.data import DemoSet, read_stats
 from tptraj.metrics import ade_table, evaluate_models, scoreboard
-from tptraj.models.protocol import get_model_class
+from tptraj.models.protocol import load_fitted
 from tptraj.plots import evaluation_figures
-
-
-def fit_times(models_dir: Path, name: str) -> dict[str, Any]:
-    run = models_dir / "checkpoints" / name / "run.json"
-    if not run.exists():  # a model saved by other means than train@<name>: no times
-        return {"total": None, "tasks": {}}
-    record = io.read_record(run, RunRecord)
-    return {"total": record.fit_s, "tasks": dict(record.task_fit_s)}
 
 
 def main() -> None:
@@ -43,17 +32,7 @@ def main() -> None:
     names = list(io.read_params_file().get("models") or {})
     if not names:
         raise ValueError("params.yaml: section 'models' lists no model to evaluate")
-    models_dir = Path(paths.models)
-    models, times = {}, {}
-    for name in names:
-        directory = models_dir / name
-        if not (directory / "config.json").exists():
-            raise FileNotFoundError(
-                f"{directory}/config.json: model {name!r} of params "
-                "'models' has not been trained (run train@" + name + ")"
-            )
-        models[name] = get_model_class(name).load(directory)
-        times[name] = fit_times(models_dir, name)
+    models, times = load_fitted(Path(paths.models), names)
 
     stats = read_stats(Path(paths.normalised) / "stats.json")
     request = DemoSet.read(paths.normalised, stats, with_trajectories=False).split("test")
@@ -76,11 +55,7 @@ def main() -> None:
     figures = evaluation_figures(
         predictions, truth, aligned, table, params.n_plot_demos, np.random.default_rng(params.seed)
     )
-    (out / "plots").mkdir(parents=True, exist_ok=True)
-    for filename, fig in figures.items():
-        with io.atomic_path(out / "plots" / filename, ".png") as tmp:
-            fig.savefig(tmp, dpi=params.dpi, format="png")
-        plt.close(fig)
+    io.write_figures(figures, out / "plots", params.dpi)
     print(scoreboard(metrics))
 
 

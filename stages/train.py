@@ -2,12 +2,11 @@
 
     python -m stages.train <model_name>
 
-Reads `paths`, `train` and `models.<model_name>` (validated by the model's config class),
-the normalised data (val split, stats) and — for models that train on augmentation — the
-augmented train split. Writes `${paths.models}/<name>/` (the fitted model),
-`${paths.models}/checkpoints/<name>/` (checkpoints of iterative models, kept across runs
-so an interrupted run resumes; `run.json` for every model) and `${paths.dvclive}/<name>/`
-(per-epoch metrics of iterative models, the fit time of every model).
+Reads `paths`, `train`, `scene` and `models.<model_name>` (validated by the model's config
+class), the normalised data (val split, stats) and, for models that train on augmentation, the
+augmented train split. Writes `${paths.models}/<name>/` (the fitted model), `…/checkpoints/<name>/`
+(`run.json`; iterative models' checkpoints, kept so an interrupted run resumes) and
+`${paths.dvclive}/<name>/` (per-epoch metrics, the fit time of every model).
 """
 
 from __future__ import annotations

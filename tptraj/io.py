@@ -189,6 +189,17 @@ def write_text_atomic(path: PathLike, write: Callable[[IO[str]], None]) -> None:
         write(handle)
 
 
+def write_figures(figures: dict[str, Any], directory: PathLike, dpi: int) -> None:
+    """Each matplotlib figure as `<directory>/<filename>` PNG (atomically), then closed."""
+    import matplotlib.pyplot as plt
+
+    Path(directory).mkdir(parents=True, exist_ok=True)
+    for filename, fig in figures.items():
+        with atomic_path(Path(directory) / filename, ".png") as tmp:
+            fig.savefig(tmp, dpi=dpi, format="png")
+        plt.close(fig)
+
+
 def read_params_file(path: PathLike = "params.yaml") -> dict[str, Any]:
     with open(path, encoding="utf-8") as handle:
         data = yaml.safe_load(handle)

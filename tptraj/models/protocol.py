@@ -24,6 +24,7 @@ import numpy as np
 import pandas as pd
 from pydantic import BaseModel
 
+from schemas.runs import RunRecord
 from tptraj import io
 from tptraj.data import DemoSet, read_stats
 from tptraj.geometry import quat_normalise
@@ -185,6 +186,30 @@ def get_model_class(name: str) -> type[TrajectoryModel]:
     if name not in REGISTRY:
         raise KeyError(f"model {name!r} is not registered; known: {sorted(REGISTRY)}")
     return REGISTRY[name]
+
+
+def load_fitted(
+    models_dir: Path, names: list[str]
+) -> tuple[dict[str, TrajectoryModel], dict[str, dict[str, Any]]]:
+    """The fitted models `<models_dir>/<name>/` and their fit times from train@<name>'s
+    `<models_dir>/checkpoints/<name>/run.json` ({"total": s, "tasks": {task: s}}; None and {}
+    for a model saved by other means than the train stage)."""
+    models, times = {}, {}
+    for name in names:
+        directory = models_dir / name
+        if not (directory / "config.json").exists():
+            raise FileNotFoundError(
+                f"{directory}/config.json: model {name!r} of params 'models' has not been "
+                f"trained (run train@{name})"
+            )
+        models[name] = get_model_class(name).load(directory)
+        run = models_dir / "checkpoints" / name / "run.json"
+        record = io.read_record(run, RunRecord) if run.exists() else None
+        times[name] = {
+            "total": record.fit_s if record else None,
+            "tasks": dict(record.task_fit_s) if record else {},
+        }
+    return models, times
 
 
 def check_scene_axis(name: str, config: BaseModel, up_axis: str) -> None:
