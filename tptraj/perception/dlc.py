@@ -276,9 +276,8 @@ def _read_body(
                 f"expected {width} (as the header)"
             )
     # fast path: the C parser reads clean numeric files directly; any oddity (a text cell)
-    # falls back to the string path, which names the offending cell
-    # falls back to the string path; the index is read as text in both, so `1.0` is refused
-    # (formats.md §1.6: index not integer) whichever path reads the file
+    # falls back to the string path, which names the offending cell. Both read the index as
+    # text, so `1.0` is refused (formats.md §1.6: index not integer) whichever path reads it
     try:
         fast = pd.read_csv(
             path,

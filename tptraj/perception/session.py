@@ -108,8 +108,8 @@ def individual_pools(
     """Which DLC individuals of a file are alternative detections of which listed instance.
 
     A listed instance's bodyparts must all be markers of its type's template. A DLC individual
-    not listed in demos.csv is of type t when its bodyparts are all markers of
-    t's template, t one of the demo's types. If t has one listed instance, every such individual
+    not listed in demos.csv is of type t when its bodyparts are all markers of t's template, t
+    one of the demo's types. If t has one listed instance, every such individual
     is pooled into it (with the instance's own columns, if any); with several listed instances the
     assignment is ambiguous and raises. Individuals of no demo type stay unused.
     """

@@ -182,9 +182,10 @@ def continuity_outliers(
     it lies more than `max_jump_mm` from that line. The worst point of a neighbourhood goes
     first and the rest are judged again without it, so one spike does not condemn the good
     neighbours whose lines it bends. A point without an accepted neighbour on both sides (a
-    track's ends, beside gaps) is not judged: nothing says which side is wrong (extrapolating
-    there rejected more good points than bad ones in the synthetic lab: motion starts and
-    stops where tracks break); a wrong point there can still bend its neighbour's line.
+    track's ends, beside gaps) is not judged: nothing says which side is wrong (judging them by
+    extrapolation, tried on the synthetic lab, lost ~100 more clean points and caught no more
+    wrong ones: motion starts and stops where tracks break); a wrong point there can still
+    bend its neighbour's line.
     """
     out = np.zeros(ok.shape, dtype=bool)
     for k in range(ok.shape[1]):
