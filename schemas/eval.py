@@ -17,6 +17,8 @@ class PredictionRow(TrajectoryRow):
     primary_key: ClassVar[tuple[str, ...]] = ("model", "demo_id", "step")
     # steps are contiguous per (model, demo); demo ids repeat across models
     contiguous: ClassVar[tuple[str, str] | None] = None
+    # a model's output, not a trajectory of record: its signs are whatever the model emits
+    sign_continuous: ClassVar[bool] = False
 
     model: str = Field(min_length=1)
 
