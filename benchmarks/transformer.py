@@ -283,8 +283,7 @@ def plot(curves: dict[str, list[dict[str, float | None]]], target: float, path: 
     )
     ax.legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    io.write_figures({path.name: fig}, path.parent, dpi=120)
 
 
 if __name__ == "__main__":

@@ -273,14 +273,17 @@ def _check_table_rules(df: pd.DataFrame, model: type[ArtifactRow], name: str) ->
                     "contiguous (sort by group then step)"
                 )
             if model.sign_continuous:
-                _check_sign_continuity(df, model, name, new_group)
+                _check_sign_continuity(df, model, name, group_col, new_group)
 
 
 def _check_sign_continuity(
-    df: pd.DataFrame, model: type[ArtifactRow], name: str, new_group: np.ndarray
+    df: pd.DataFrame,
+    model: type[ArtifactRow],
+    name: str,
+    group_col: str,
+    new_group: np.ndarray,
 ) -> None:
     """new_group: (n,) True where a row starts its group (rows already grouped and in order)."""
-    group_col = model.contiguous[0] if model.contiguous else ""
     for group in model.quaternions:
         q = df[list(group)].to_numpy(dtype=np.float64)
         dot = np.einsum("ij,ij->i", q[1:], q[:-1])

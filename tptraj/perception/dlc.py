@@ -12,6 +12,7 @@ import re
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import pandas as pd
@@ -67,7 +68,9 @@ def match_dlc_name(name: str) -> tuple[str, str] | None:
     return (m.group(1), m.group(2)) if m else None
 
 
-def find_dlc_file(directory: Path, view: str, prefer: str = "filtered") -> Path:
+def find_dlc_file(
+    directory: Path, view: str, prefer: Literal["filtered", "unfiltered"] = "filtered"
+) -> Path:
     """`<dir>/<view>.csv`, else the one DLC-named CSV whose video stem ends in `-<view>`, else
     (with a warning: formats.md §1.1, the lab's combined `markers_trajectory_<view>_2d.csv`
     match no DLC name) the one other CSV whose name has `<view>` as a word.

@@ -11,7 +11,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from tptraj.geometry import AXES, quat_rotate
-from tptraj.io import atomic_path
+from tptraj.io import write_figures
 from tptraj.sim.lab import SimLab
 from tptraj.sim.scene import TABLE_HALF, table_to_world
 from tptraj.sim.tasks import STICK_MM
@@ -90,7 +90,4 @@ def plot_lab(lab: SimLab, path: Path, up_axis: str = "y", per_task: int = 4) -> 
     )
     fig.tight_layout()
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(path, ".png") as tmp:
-        fig.savefig(tmp, dpi=90, format="png")
-    plt.close(fig)
+    write_figures({path.name: fig}, path.parent, dpi=90)
