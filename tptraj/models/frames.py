@@ -84,8 +84,10 @@ def frame_names(scenes: pd.DataFrame, demo_ids: list[str], spec: FrameSpec) -> l
     if spec.global_frame:
         names.append(GLOBAL)
     if not names:
-        raise ValueError(f"frame_names: no frames for demos {demo_ids[:3]}…: objects common to "
-                         f"all scenes = {objects}, spec = {spec}")
+        raise ValueError(
+            f"frame_names: no frames for demos {demo_ids[:3]}…: objects common to "
+            f"all scenes = {objects}, spec = {spec}"
+        )
     return names
 
 
@@ -101,16 +103,19 @@ def scene_lookup(scenes: pd.DataFrame) -> dict[tuple[str, str], ObjectPose]:
     return {k: (p[i], q[i], bool(has[i])) for i, k in enumerate(keys)}
 
 
-def lookup_object(table: dict[tuple[str, str], ObjectPose], demo: str, individual: str,
-                  needed_by: str) -> ObjectPose:
+def lookup_object(
+    table: dict[tuple[str, str], ObjectPose], demo: str, individual: str, needed_by: str
+) -> ObjectPose:
     if (demo, individual) not in table:
-        raise ValueError(f"scenes: demo {demo!r} has no object {individual!r}, which "
-                         f"{needed_by} needs")
+        raise ValueError(
+            f"scenes: demo {demo!r} has no object {individual!r}, which {needed_by} needs"
+        )
     return table[(demo, individual)]
 
 
-def frame_transforms(scenes: pd.DataFrame, demo_ids: list[str], names: list[str],
-                     up_axis: str) -> tuple[FloatArray, FloatArray]:
+def frame_transforms(
+    scenes: pd.DataFrame, demo_ids: list[str], names: list[str], up_axis: str
+) -> tuple[FloatArray, FloatArray]:
     """Rotations R (N, F, 3, 3) and origins b (N, F, 3) of the named frames in each demo's scene."""
     up = axis_vector(up_axis)
     table = scene_lookup(scenes)
@@ -141,8 +146,9 @@ def poses_to_local(poses: FloatArray, rot: FloatArray, origin: FloatArray) -> Fl
     p_local = np.einsum("nfji,nftj->nfti", rot, poses[:, None, :, :3] - origin[:, :, None, :])
     q_frame = matrix_to_quat(rot)  # (N, F, 4)
     q_local = quat_multiply(quat_conjugate(q_frame)[:, :, None, :], poses[:, None, :, 3:])
-    aligned = np.stack([quat_align_sequences(q_local[:, f], q_local[0, f])
-                        for f in range(rot.shape[1])], axis=1)
+    aligned = np.stack(
+        [quat_align_sequences(q_local[:, f], q_local[0, f]) for f in range(rot.shape[1])], axis=1
+    )
     return np.concatenate([p_local, aligned], axis=-1)
 
 
@@ -158,8 +164,13 @@ def pose_maps(rot: FloatArray, origin: FloatArray, dim: int) -> tuple[FloatArray
     return m, c
 
 
-def fuse_in_world(mean_local: FloatArray, cov_local: FloatArray, rot: FloatArray,
-                  origin: FloatArray, joint: bool = False) -> tuple[FloatArray, FloatArray]:
+def fuse_in_world(
+    mean_local: FloatArray,
+    cov_local: FloatArray,
+    rot: FloatArray,
+    origin: FloatArray,
+    joint: bool = False,
+) -> tuple[FloatArray, FloatArray]:
     """Map per-frame local Gaussians (F, T, D), (F, T, D, D) into each demo's world through
     its frames (R (N, F, 3, 3), b (N, F, 3)) and fuse them by a product over frames.
 
@@ -180,8 +191,9 @@ def fuse_in_world(mean_local: FloatArray, cov_local: FloatArray, rot: FloatArray
         # the same rotation is ±q; per step, bring every frame's quaternion to frame 0's sign
         dots = np.einsum("nftq,ntq->nft", mean_w[..., 3:], mean_w[:, 0, :, 3:])
         sign = np.where(dots < 0, -1.0, 1.0)
-        flip = np.concatenate([np.ones_like(mean_w[..., :3]),
-                               np.repeat(sign[..., None], 4, axis=-1)], axis=-1)
+        flip = np.concatenate(
+            [np.ones_like(mean_w[..., :3]), np.repeat(sign[..., None], 4, axis=-1)], axis=-1
+        )
         mean_w = mean_w * flip
         cov_w = cov_w * flip[..., :, None] * flip[..., None, :]
     mean, cov = gaussian_product(np.moveaxis(mean_w, 1, 0), np.moveaxis(cov_w, 1, 0))
@@ -210,8 +222,10 @@ def step_time(n_steps: int) -> FloatArray:
 def task_n_steps(demos: DemoSet, task: str) -> int:
     steps = demos.index.loc[demos.index["task"] == task, "n_steps"].unique()
     if len(steps) != 1:
-        raise ValueError(f"task {task!r}: demos have different n_steps {sorted(steps)}; "
-                         "expected DTW-aligned demos of one length per task")
+        raise ValueError(
+            f"task {task!r}: demos have different n_steps {sorted(steps)}; "
+            "expected DTW-aligned demos of one length per task"
+        )
     return int(steps[0])
 
 
@@ -246,16 +260,18 @@ class FrameGaussianModel(TrajectoryModel):
 
     def frame_spec(self) -> FrameSpec:
         cfg: Any = self.config
-        return FrameSpec(objects=cfg.object_frames, pairs=cfg.paired_frames,
-                         global_frame=cfg.global_frame)
+        return FrameSpec(
+            objects=cfg.object_frames, pairs=cfg.paired_frames, global_frame=cfg.global_frame
+        )
 
     @property
     def up_axis(self) -> str:
         return str(getattr(self.config, "up_axis", "y"))
 
     @abstractmethod
-    def _fit_local(self, local: FloatArray, s: FloatArray,
-                   rng: np.random.Generator) -> tuple[FloatArray, FloatArray, dict[str, Any]]:
+    def _fit_local(
+        self, local: FloatArray, s: FloatArray, rng: np.random.Generator
+    ) -> tuple[FloatArray, FloatArray, dict[str, Any]]:
         """local (N, F, T, D) demos in each frame, s (T,) normalised time
         -> per-step mean (F, T, D), cov (F, T, D, D), JSON-able info."""
 
@@ -264,8 +280,7 @@ class FrameGaussianModel(TrajectoryModel):
         rot, origin = frame_transforms(demos.scenes, ids, frames, self.up_axis)
         return poses_to_local(demos.trajectory_array(ids), rot, origin)[..., :dim]
 
-    def _fit_task(self, train: DemoSet, val: DemoSet | None,
-                  rng: np.random.Generator) -> TaskState:
+    def _fit_task(self, train: DemoSet, val: DemoSet | None, rng: np.random.Generator) -> TaskState:
         has_ori = bool(train.index["has_orientation"].any())
         dim = 7 if has_ori else 3
         frames = frame_names(train.scenes, train.demo_ids, self.frame_spec())
@@ -287,8 +302,7 @@ class FrameGaussianModel(TrajectoryModel):
 
     def predict_task(self, state: TaskState, request: DemoSet) -> FloatArray:
         """Poses (N, T, 7) for the demos of one task in `request` (normalised units)."""
-        rot, origin = frame_transforms(request.scenes, request.demo_ids, state.frames,
-                                       self.up_axis)
+        rot, origin = frame_transforms(request.scenes, request.demo_ids, state.frames, self.up_axis)
         joint = bool(getattr(self.config, "joint_orientation", False))
         mean, _ = fuse_in_world(state.mean, state.cov, rot, origin, joint)
         return assemble_poses(mean)
@@ -308,14 +322,17 @@ def predict_per_task(request: DemoSet, states: dict[str, Any], predict_task: Any
     parts: dict[str, pd.DataFrame] = {}
     for task in request.tasks:
         if task not in states:
-            raise ValueError(f"predict: task {task!r} was not in the training set "
-                             f"(known: {sorted(states)})")
+            raise ValueError(
+                f"predict: task {task!r} was not in the training set (known: {sorted(states)})"
+            )
         sub = request.task(task)
         state = states[task]
         for demo, n in zip(sub.index["demo_id"], sub.index["n_steps"], strict=True):
             if int(n) != state.n_steps:
-                raise ValueError(f"predict: demo {demo!r} asks for n_steps = {int(n)}, task "
-                                 f"{task!r} was fitted with {state.n_steps} (DTW length)")
+                raise ValueError(
+                    f"predict: demo {demo!r} asks for n_steps = {int(n)}, task "
+                    f"{task!r} was fitted with {state.n_steps} (DTW length)"
+                )
         poses = predict_task(state, sub)
         df = trajectories_frame(sub.demo_ids, poses, state.rate_hz)
         parts.update({str(d): g for d, g in df.groupby("demo_id", sort=False)})
@@ -326,8 +343,14 @@ def save_task_states(directory: Path, states: dict[str, TaskState]) -> None:
     meta: dict[str, Any] = {}
     arrays: dict[str, np.ndarray] = {}
     for i, (task, s) in enumerate(sorted(states.items())):
-        meta[task] = {"key": i, "frames": s.frames, "has_orientation": s.has_orientation,
-                      "n_steps": s.n_steps, "rate_hz": s.rate_hz, "info": s.info}
+        meta[task] = {
+            "key": i,
+            "frames": s.frames,
+            "has_orientation": s.has_orientation,
+            "n_steps": s.n_steps,
+            "rate_hz": s.rate_hz,
+            "info": s.info,
+        }
         arrays[f"t{i}_mean"] = s.mean
         arrays[f"t{i}_cov"] = s.cov
     io.write_json({"tasks": meta}, directory / "state.json")
@@ -340,7 +363,13 @@ def load_task_states(directory: Path) -> dict[str, TaskState]:
     out = {}
     for task, m in meta.items():
         key = m["key"]
-        out[task] = TaskState(list(m["frames"]), bool(m["has_orientation"]), int(m["n_steps"]),
-                              float(m["rate_hz"]), arrays[f"t{key}_mean"],
-                              arrays[f"t{key}_cov"], dict(m["info"]))
+        out[task] = TaskState(
+            list(m["frames"]),
+            bool(m["has_orientation"]),
+            int(m["n_steps"]),
+            float(m["rate_hz"]),
+            arrays[f"t{key}_mean"],
+            arrays[f"t{key}_cov"],
+            dict(m["info"]),
+        )
     return out

@@ -42,8 +42,9 @@ def kbins_responsibilities(time: FloatArray, n_components: int) -> FloatArray:
     return resp
 
 
-def _m_step(data: FloatArray, resp: FloatArray, reg: float) -> tuple[FloatArray, FloatArray,
-                                                                        FloatArray]:
+def _m_step(
+    data: FloatArray, resp: FloatArray, reg: float
+) -> tuple[FloatArray, FloatArray, FloatArray]:
     """MAP M-step. data (F, N, D), resp (N, K) -> priors (K,), means (F, K, D), covs (F, K, D, D).
 
     Σ = (Σ_n h_nk (x−μ)(x−μ)ᵀ + reg·I) / N_k: the maximiser of the likelihood times the prior
@@ -61,8 +62,9 @@ def _m_step(data: FloatArray, resp: FloatArray, reg: float) -> tuple[FloatArray,
     return priors, means, covs
 
 
-def _log_joint(data: FloatArray, priors: FloatArray, means: FloatArray,
-               covs: FloatArray) -> FloatArray:
+def _log_joint(
+    data: FloatArray, priors: FloatArray, means: FloatArray, covs: FloatArray
+) -> FloatArray:
     """log π_k + Σ_f log N(x_fn | μ_fk, Σ_fk). data (F, N, D) -> (N, K).
 
     Batched over (f, k): whitening by the inverse of each (tiny, triangular) Cholesky factor.
@@ -76,8 +78,9 @@ def _log_joint(data: FloatArray, priors: FloatArray, means: FloatArray,
     return log_p.sum(axis=0).T + np.log(priors + 1e-300)
 
 
-def fit_tp_gmm(data: FloatArray, n_components: int, reg: float, n_iter: int,
-               tol: float = 1e-6) -> TPGMM:
+def fit_tp_gmm(
+    data: FloatArray, n_components: int, reg: float, n_iter: int, tol: float = 1e-6
+) -> TPGMM:
     """Joint EM over frames with shared responsibilities.
 
     data: (F, N, D), the same N samples expressed in F frames; column 0 is the input (time),
@@ -107,8 +110,9 @@ def fit_tp_gmm(data: FloatArray, n_components: int, reg: float, n_iter: int,
     return TPGMM(priors=priors, means=means, covs=covs, objective=np.asarray(history))
 
 
-def gmr(priors: FloatArray, means: FloatArray, covs: FloatArray,
-        query: FloatArray) -> tuple[FloatArray, FloatArray]:
+def gmr(
+    priors: FloatArray, means: FloatArray, covs: FloatArray, query: FloatArray
+) -> tuple[FloatArray, FloatArray]:
     """Gaussian mixture regression of the outputs on input column 0.
 
     priors (K,), means (K, D), covs (K, D, D), query (M,) -> mean (M, D−1), cov (M, D−1, D−1)

@@ -32,9 +32,15 @@ def se_kernel(a: FloatArray, b: FloatArray, width: float) -> FloatArray:
     return np.exp(-0.5 * ((a[:, None] - b[None, :]) / width) ** 2)
 
 
-def kmp_predict(s_ref: FloatArray, mean_ref: FloatArray, cov_ref: FloatArray,
-                s_query: FloatArray, lam: float, lam_c: float,
-                width: float) -> tuple[FloatArray, FloatArray]:
+def kmp_predict(
+    s_ref: FloatArray,
+    mean_ref: FloatArray,
+    cov_ref: FloatArray,
+    s_query: FloatArray,
+    lam: float,
+    lam_c: float,
+    width: float,
+) -> tuple[FloatArray, FloatArray]:
     """KMP mean (M, D) and covariance (M, D, D) at s_query (M,) from a reference trajectory
     s_ref (N,), mean_ref (N, D), cov_ref (N, D, D)."""
     n, dim = mean_ref.shape
@@ -57,13 +63,15 @@ class KMPModel(FrameGaussianModel):
     name = "kmp"
     config_class = KMPConfig
 
-    def _fit_local(self, local: FloatArray, s: FloatArray,
-                   rng: np.random.Generator) -> tuple[FloatArray, FloatArray, dict[str, Any]]:
+    def _fit_local(
+        self, local: FloatArray, s: FloatArray, rng: np.random.Generator
+    ) -> tuple[FloatArray, FloatArray, dict[str, Any]]:
         cfg = self.config
         assert isinstance(cfg, KMPConfig)
         sub, s_sub = em_subsample(local, s, cfg.em_steps)
-        gmm = fit_tp_gmm(frame_data(sub, s_sub), min(cfg.n_components, len(s_sub)), cfg.reg,
-                         cfg.n_iter, cfg.tol)
+        gmm = fit_tp_gmm(
+            frame_data(sub, s_sub), min(cfg.n_components, len(s_sub)), cfg.reg, cfg.n_iter, cfg.tol
+        )
         s_ref = np.linspace(0.0, 1.0, min(cfg.n_ref, len(s)))
         dim = local.shape[-1]
         means, covs = [], []

@@ -40,13 +40,13 @@ def frame_data(local: FloatArray, s: FloatArray) -> FloatArray:
 
 def per_frame_gmr(model: TPGMM, s: FloatArray) -> tuple[FloatArray, FloatArray]:
     """GMR on time in each frame: (F, T, D), (F, T, D, D)."""
-    outs = [gmr(model.priors, model.means[f], model.covs[f], s)
-            for f in range(model.means.shape[0])]
+    outs = [
+        gmr(model.priors, model.means[f], model.covs[f], s) for f in range(model.means.shape[0])
+    ]
     return np.stack([o[0] for o in outs]), np.stack([o[1] for o in outs])
 
 
-def em_subsample(local: FloatArray, s: FloatArray, em_steps: int) -> tuple[FloatArray,
-                                                                           FloatArray]:
+def em_subsample(local: FloatArray, s: FloatArray, em_steps: int) -> tuple[FloatArray, FloatArray]:
     """At most `em_steps` evenly spaced steps of every demo (always the first and last):
     consecutive steps of aligned demos are nearly redundant for EM, and its cost is linear
     in the sample count. local (N, F, T, D), s (T,)."""
@@ -56,8 +56,9 @@ def em_subsample(local: FloatArray, s: FloatArray, em_steps: int) -> tuple[Float
     return local[:, :, keep], s[keep]
 
 
-def fit_local_tpgmm(local: FloatArray, s: FloatArray, cfg: TPGMMConfig) -> tuple[
-        FloatArray, FloatArray, TPGMM]:
+def fit_local_tpgmm(
+    local: FloatArray, s: FloatArray, cfg: TPGMMConfig
+) -> tuple[FloatArray, FloatArray, TPGMM]:
     """Joint EM on (a subsample of) the local demos, then GMR at every step s."""
     sub, s_sub = em_subsample(local, s, cfg.em_steps)
     n_components = min(cfg.n_components, len(s_sub))
@@ -71,9 +72,13 @@ class TPGMMModel(FrameGaussianModel):
     name = "tpgmm"
     config_class = TPGMMConfig
 
-    def _fit_local(self, local: FloatArray, s: FloatArray,
-                   rng: np.random.Generator) -> tuple[FloatArray, FloatArray, dict[str, Any]]:
+    def _fit_local(
+        self, local: FloatArray, s: FloatArray, rng: np.random.Generator
+    ) -> tuple[FloatArray, FloatArray, dict[str, Any]]:
         assert isinstance(self.config, TPGMMConfig)
         mean, cov, model = fit_local_tpgmm(local, s, self.config)
-        return mean, cov, {"em_iterations": len(model.objective),
-                           "objective": float(model.objective[-1])}
+        return (
+            mean,
+            cov,
+            {"em_iterations": len(model.objective), "objective": float(model.objective[-1])},
+        )

@@ -50,8 +50,14 @@ def _spd_inverse(a: FloatArray) -> FloatArray:
     return cho_solve(cho_factor(a), np.eye(a.shape[0]))
 
 
-def fit_promp(demos: FloatArray, phi: FloatArray, prior_scale: float, prior_dof: float,
-              n_iter: int, noise_floor: float) -> ProMP:
+def fit_promp(
+    demos: FloatArray,
+    phi: FloatArray,
+    prior_scale: float,
+    prior_dof: float,
+    n_iter: int,
+    noise_floor: float,
+) -> ProMP:
     """MAP-EM for a ProMP. demos (N, T, D), phi (T, B)."""
     n, steps, dim = demos.shape
     n_basis = phi.shape[1]
@@ -73,8 +79,10 @@ def fit_promp(demos: FloatArray, phi: FloatArray, prior_scale: float, prior_dof:
         centred = post_mean - mean_w
         cov_w = (psi0 + centred.T @ centred + n * post_cov) / (n + prior_dof)
         resid = y - post_mean @ design.T
-        noise = max(float((np.sum(resid**2) + n * np.trace(gram @ post_cov)) / (n * dim * steps)),
-                    noise_floor)
+        noise = max(
+            float((np.sum(resid**2) + n * np.trace(gram @ post_cov)) / (n * dim * steps)),
+            noise_floor,
+        )
     return ProMP(mean_w, cov_w, noise)
 
 
@@ -93,16 +101,18 @@ class TPProMPModel(FrameGaussianModel):
     name = "tppromp"
     config_class = TPProMPConfig
 
-    def _fit_local(self, local: FloatArray, s: FloatArray,
-                   rng: np.random.Generator) -> tuple[FloatArray, FloatArray, dict[str, Any]]:
+    def _fit_local(
+        self, local: FloatArray, s: FloatArray, rng: np.random.Generator
+    ) -> tuple[FloatArray, FloatArray, dict[str, Any]]:
         cfg = self.config
         assert isinstance(cfg, TPProMPConfig)
         phi = basis(s, cfg.n_rbf, cfg.rbf_width, cfg.poly_degree)
         dim = local.shape[-1]
         means, covs, noise = [], [], []
         for f in range(local.shape[1]):
-            model = fit_promp(local[:, f], phi, cfg.prior_scale, cfg.prior_dof, cfg.n_iter,
-                              cfg.noise_floor)
+            model = fit_promp(
+                local[:, f], phi, cfg.prior_scale, cfg.prior_dof, cfg.n_iter, cfg.noise_floor
+            )
             mean, cov = promp_steps(model, phi, dim)
             means.append(mean)
             covs.append(cov)
