@@ -23,6 +23,26 @@ def rng() -> np.random.Generator:
 # --- tiny synthetic demo sets for the model tests (baselines, contract test) ----------------
 
 
+def scene_row(demo: str, name: str, kind: str, p: Any, q: Any, has_ori: bool) -> dict[str, Any]:
+    """One SceneRow: object `name` of type `kind` at position p (3,), orientation q (4,)."""
+    return dict(
+        demo_id=demo,
+        individual=name,
+        object_type=kind,
+        x=p[0],
+        y=p[1],
+        z=p[2],
+        qx=q[0],
+        qy=q[1],
+        qz=q[2],
+        qw=q[3],
+        has_orientation=has_ori,
+        fit_rms_mm=0.5,
+        n_markers=4,
+        n_frames=10,
+    )
+
+
 def make_tiny_lab(
     seed: int = 0, n_demos: int = 14, steps: tuple[int, int] = (20, 12), noise_mm: float = 1.0
 ):
@@ -47,24 +67,6 @@ def make_tiny_lab(
     grasp_q_off = quat_about_axis(np.array([0.0, 0.0, 1.0]), np.pi / 2)
     index, scenes, trajs = [], [], []
     n_train, n_val = int(0.6 * n_demos), int(0.2 * n_demos)
-
-    def scene_row(demo, name, kind, p, q, has_ori):
-        return dict(
-            demo_id=demo,
-            individual=name,
-            object_type=kind,
-            x=p[0],
-            y=p[1],
-            z=p[2],
-            qx=q[0],
-            qy=q[1],
-            qz=q[2],
-            qw=q[3],
-            has_orientation=has_ori,
-            fit_rms_mm=0.5,
-            n_markers=4,
-            n_frames=10,
-        )
 
     for task, n_steps in zip(("reach", "push"), steps, strict=True):
         for i in range(n_demos):

@@ -15,7 +15,7 @@ from schemas.params.baselines import (
     TPGMMConfig,
     TPProMPConfig,
 )
-from tests.conftest import make_tiny_lab, normalised_splits
+from tests.conftest import make_tiny_lab, normalised_splits, scene_row
 from tptraj.data import DemoSet, trajectories_frame
 from tptraj.geometry import (
     matrix_to_quat,
@@ -269,24 +269,7 @@ def test_frame_mean_picks_the_frame_the_motion_lives_in() -> None:
         q = quat_about_axis(up, rng.uniform(-2, 2))
         pos = {"a1": rng.uniform(-300, 300, 3), "b1": rng.uniform(-300, 300, 3)}
         for name, p in pos.items():
-            scenes.append(
-                dict(
-                    demo_id=demo,
-                    individual=name,
-                    object_type=name[0],
-                    x=p[0],
-                    y=p[1],
-                    z=p[2],
-                    qx=q[0],
-                    qy=q[1],
-                    qz=q[2],
-                    qw=q[3],
-                    has_orientation=True,
-                    fit_rms_mm=0.0,
-                    n_markers=4,
-                    n_frames=1,
-                )
-            )
+            scenes.append(scene_row(demo, name, name[0], p, q, True))
         p = pos["b1"] + quat_rotate(np.broadcast_to(q, (10, 4)), path_local)
         trajs.append(
             trajectories_frame(
@@ -346,3 +329,79 @@ def test_select_forward_adds_while_the_score_falls() -> None:
     assert chosen == ["b", "d"]
     assert [r["added"] for r in rounds] == ["b", "d", None]
     assert rounds[0]["scores"] == pytest.approx({"a": 3.01, "b": 1.01, "c": 3.01, "d": 1.01})
+
+
+def grasp_follows_object(n_demos: int, rng: np.random.Generator) -> DemoSet:
+    """Demos whose gripper, over 8 steps, turns from identity to the yaw of object "a1" (drawn
+    in ±90°; every other demo records a1's quaternion as −q, the same rotation) and moves with
+    a1's position; a second object "b1" turns at random by up to ±0.5 rad and the motion
+    ignores it. Every third demo is val, the rest train (IDENTITY-normalised: mm)."""
+    up = np.array([0.0, 0.0, 1.0])
+    index, scenes, trajs = [], [], []
+    for i in range(n_demos):
+        demo = f"d{i}"
+        yaw = rng.uniform(-np.pi / 2, np.pi / 2)
+        objects = {
+            "a1": (rng.uniform(-300, 300, 3), quat_about_axis(up, yaw)),
+            "b1": (rng.uniform(-300, 300, 3), quat_about_axis(up, rng.uniform(-0.5, 0.5))),
+        }
+        objects["a1"] = (objects["a1"][0], -objects["a1"][1] if i % 2 else objects["a1"][1])
+        for name, (p, q) in objects.items():
+            scenes.append(scene_row(demo, name, name[0], p, q, True))
+        ramp = np.linspace(0.0, 1.0, 8)
+        q = quat_about_axis(up, yaw * ramp)  # (8, 4)
+        p = objects["a1"][0] * ramp[:, None] + rng.normal(0.0, 1.0, (8, 3))
+        trajs.append(trajectories_frame([demo], np.concatenate([p, q], axis=1)[None], 12.5))
+        index.append(
+            dict(
+                demo_id=demo,
+                task="t",
+                n_steps=8,
+                split="val" if i % 3 == 2 else "train",
+                source="test",
+                source_demo=demo,
+                has_orientation=True,
+            )
+        )
+    world = DemoSet(pd.DataFrame(index), pd.DataFrame(scenes), pd.concat(trajs, ignore_index=True))
+    return world.to_normalised(IDENTITY)
+
+
+def test_ridge_regresses_the_grasp_orientation_on_the_objects_orientations(tmp_path) -> None:
+    from tptraj.geometry import ndq
+
+    demos = grasp_follows_object(36, np.random.default_rng(3))
+    unseen = grasp_follows_object(12, np.random.default_rng(4))
+    train, val = demos.split("train"), demos.split("val")
+    truth = unseen.trajectory_array()
+
+    def scores(model: RidgeBaseline) -> tuple[float, float]:
+        pred = model.predict(unseen.without_trajectories()).set_index(["demo_id", "step"])
+        order = pd.MultiIndex.from_product([unseen.demo_ids, range(truth.shape[1])])
+        table = pred.loc[order, ["x", "y", "z", "qx", "qy", "qz", "qw"]]
+        poses = table.to_numpy().reshape(truth.shape)
+        return (
+            float(np.linalg.norm(poses[..., :3] - truth[..., :3], axis=-1).mean()),
+            float(ndq(poses[..., 3:], truth[..., 3:]).mean()),
+        )
+
+    rng = np.random.default_rng(0)
+    config = RidgeConfig(lambdas=[1e-3, 1e-1, 10.0])
+    blind = RidgeBaseline(config.model_copy(update={"orientation_features": "positions"}))
+    blind_ade, blind_ndq = scores(blind.fit(train, val, rng))
+    model = RidgeBaseline(config).fit(train, val, rng)
+    ade, orientation_error = scores(model)
+    assert ade == pytest.approx(blind_ade)  # the positions' regression is the same
+    # the positions cannot tell the yaw; a1's quaternion, sign fixed, nearly can (the steps
+    # before the last turn by a fraction of the yaw: not quite linear in a1's quaternion)
+    assert blind_ndq > 0.2 and orientation_error < 0.1 * blind_ndq
+    state = model.tasks_["t"]
+    assert state.orientation is not None and set(model.tasks_["t"].info["val_ndq"]) == {
+        repr(v) for v in config.lambdas
+    }
+    assert state.orientation.lam == min(
+        config.lambdas, key=lambda v: state.info["val_ndq"][repr(v)]
+    )
+    model.save(tmp_path / "ridge")
+    again = RidgeBaseline.load(tmp_path / "ridge")
+    assert scores(again) == (ade, orientation_error)

@@ -6,6 +6,8 @@ must equal params `scene.up_axis`.
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import Field, model_validator
 
 from schemas.params.base import ParamsSection, UpAxis
@@ -70,6 +72,11 @@ class RidgeConfig(ParamsSection):
         default_factory=lambda: [1e-3, 1e-2, 1e-1, 1.0, 10.0, 100.0], min_length=1
     )
     default_lambda: float = Field(default=1.0, gt=0)  # used when there is no validation split
+    # what the gripper's quaternion is regressed on: "positions", the objects' positions with
+    # the positions' λ (one regression for the whole pose), or "poses", their positions and
+    # orientations (sign-fixed, qw ≥ 0) with its own λ chosen on the validation NDQ: a grasp
+    # turns with the object it grasps, which no position tells
+    orientation_features: Literal["positions", "poses"] = "poses"
 
     @model_validator(mode="after")
     def _positive(self) -> RidgeConfig:
