@@ -1,5 +1,5 @@
 """benchmarks/assembly/val_sweep.py's extra training sets: the ridge-consistent jitter (copies
-move as the ridge says) and the horizontal shifts."""
+move as the ridge says), the horizontal shifts and the object-heading frame."""
 
 from __future__ import annotations
 
@@ -102,6 +102,39 @@ def test_shifted_moves_each_copy_rigidly_and_horizontally_and_keeps_the_recorded
     spread = np.asarray(offsets)[:, [0, 2]]
     assert len(offsets) == 12 and np.all(np.abs(spread) > 0)
     assert 10.0 < float(np.sqrt(np.mean(spread**2))) < 60.0  # σ = 30 mm
+
+
+def test_object_heading_frame_maps_each_rotated_copy_onto_its_demo_shifted() -> None:
+    from tptraj.geometry import axis_vector, ndq, yaw_about
+
+    demos = aligned_demos(np.random.default_rng(6), {"a": 6})
+    aug = AugmentParams(copies=2, angle_min_deg=-45.0, angle_max_deg=45.0)
+    rotated = augment_demos(demos, aug, "y", np.random.default_rng(0))
+    anchor = str(rotated.scenes["individual"].iloc[0])  # an object every demo has
+    out = _val_sweep().in_object_heading(rotated, anchor, "y")
+    assert out.trajectories is not None and rotated.trajectories is not None
+    at = out.scenes[out.scenes["individual"] == anchor]
+    assert np.allclose(yaw_about(at[["qx", "qy", "qz", "qw"]].to_numpy(), axis_vector("y")), 0)
+    pose = ["x", "y", "z", "qx", "qy", "qz", "qw"]
+    by_demo = {
+        k: g.sort_values("step")[pose].to_numpy() for k, g in out.trajectories.groupby("demo_id")
+    }
+    before = {
+        k: g.sort_values("step")[pose].to_numpy()
+        for k, g in rotated.trajectories.groupby("demo_id")
+    }
+    for row in rotated.index.itertuples():
+        copy, demo = by_demo[str(row.demo_id)], by_demo[str(row.source_demo)]
+        shift = copy[:, :3] - demo[:, :3]  # a copy = its demo moved: one offset for every step
+        np.testing.assert_allclose(shift, np.broadcast_to(shift[0], shift.shape), atol=1e-9)
+        assert np.max(ndq(copy[:, 3:], demo[:, 3:])) < 1e-9  # and not turned
+        # rigid: the distances between steps are those of the world frame
+        world = before[str(row.demo_id)][:, :3]
+        np.testing.assert_allclose(
+            np.linalg.norm(np.diff(copy[:, :3], axis=0), axis=1),
+            np.linalg.norm(np.diff(world, axis=0), axis=1),
+            atol=1e-9,
+        )
 
 
 @pytest.mark.parametrize(("flag", "value"), [("--threads", "0"), ("--members", "0")])

@@ -1,6 +1,7 @@
 """How much of an assembly trajectory the initial scene can explain (issue 7): a floor estimate.
 
     python benchmarks/assembly/scene_noise.py [--dataset ../shared/data/assembly]
+        [--manifest n15_v3t3]
 
 For every pair of demos of a sub-task it measures the scene distance (the largest
 displacement, in mm, of the objects that the sub-task handles: nut + jig, bolt + jig,
@@ -40,21 +41,40 @@ on the same demos: optimistic). Measured 2026-12-14:
 
 (*) per-task best λ; one λ for all tasks gives at best 0.0271 (λ = 1). The object positions say
 nothing about the gripper's orientation; only in action_1 does the bolt's orientation (the
-grasp follows it) explain part of it. Even with more demos than the benchmark's 15 and λ
-picked on the evaluated demos themselves, a linear model lands at 0.025–0.027, at the bar and
-not clearly under it; the per-step mean, 0.030, is what the scene-blind part costs. The
-published 0.026 comes from re-anchoring on the true gripper pose mid-trajectory, which an
-open-loop model cannot do.
+grasp follows it) explain part of it.
+
+On the benchmark's own splits (`--manifest`, default n15_v3t3: K = 15 train, 3 validation and 3
+test demos per sub-task and seed), the same two predictors fitted on the train demos, the ridge's
+λ chosen per sub-task and seed on the validation NDQ (λ from 0.1 to 1000), scored on the test
+demos by the protocol (mean over sub-tasks, then over the 5 seeds), and, for scale, the test
+demos' own per-step mean (an oracle: no scene-blind predictor does much better). Measured
+2026-12-17 (session 22; this corrects the earlier reading that the bar was out of reach):
+
+| NDQ, mean ± std over seeds | validation | test            |
+|----------------------------|------------|-----------------|
+| train per-step mean        | 0.0419     | 0.0315 ± 0.0134 |
+| ridge, λ chosen on val     | 0.0277     | 0.0263 ± 0.0103 |
+| test demos' own mean       |            | 0.0224 ± 0.0072 |
+
+So a per-step linear model that reads the objects' orientations (the bolt's, in action_1) does
+reach the 0.026 bar open-loop at K = 15 (0.0263 rounds to it), with λ chosen on validation. The
+benchmark's `ridge` / `ridge_select` (0.031 / 0.032) regress on positions only, and our
+TP-Transformer's 0.046 is worse than the scene-blind mean: its yaw errors are 1.5-2x the mean's
+(error_anatomy-style split of the committed test predictions: 3.8° / 9.2° / 2.5° of yaw against
+the mean's 2.2° / 7.6° / 1.2°; tilt is < 1° for every model). The bar is a modelling problem,
+not a data floor.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from tptraj import io
 from tptraj.geometry import ndq, quat_angle, quat_normalise
 
 # the objects each sub-task moves or places onto (the bin of action_1 is unreliable upstream)
@@ -96,10 +116,52 @@ def loo_orientation(quats: np.ndarray, features: np.ndarray, lam: float | None) 
     return float(np.mean(scores))
 
 
+def ridge_orientation(
+    features: np.ndarray, quats: np.ndarray, lam: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per-step ridge of quats (N, T, 4) on features (N, F), penalty lam (the last feature is
+    the constant 1, penalised alike: λ ≤ 1000 barely moves it) -> weights (F, T·4) and the
+    reference (T, 4) that the quaternions' signs were aligned to."""
+    reference = quats[0]
+    aligned = np.where(np.sum(quats * reference, axis=-1, keepdims=True) < 0, -quats, quats)
+    a, y = features, aligned.reshape(len(aligned), -1)
+    return np.linalg.solve(a.T @ a + lam * np.eye(a.shape[1]), a.T @ y), reference
+
+
+def split_orientation(
+    train: tuple[np.ndarray, np.ndarray],
+    val: tuple[np.ndarray, np.ndarray],
+    test: tuple[np.ndarray, np.ndarray],
+    lambdas: tuple[float, ...] = (0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0, 300.0, 1000.0),
+) -> dict[str, float]:
+    """NDQ on one split of one sub-task. Each of train / val / test is (features (N, F), quats
+    (N, T, 4)). Returns the train per-step mean's NDQ on val and test, the ridge's (λ chosen on
+    the val NDQ) on val and test, the chosen λ, and the test demos' own per-step mean on test."""
+    (x, q), (xv, qv), (xt, qt) = train, val, test
+    mean = quat_normalise(ridge_orientation(np.ones((len(q), 1)), q, 0.0)[0].reshape(q.shape[1:]))
+    on_val = {}
+    for lam in lambdas:
+        w, _ = ridge_orientation(x, q, lam)
+        on_val[lam] = float(ndq(quat_normalise((xv @ w).reshape(qv.shape)), qv).mean())
+    best = min(on_val, key=lambda lam: on_val[lam])
+    w, _ = ridge_orientation(x, q, best)
+    own, _ = ridge_orientation(np.ones((len(qt), 1)), qt, 0.0)
+    return {
+        "mean_val": float(ndq(mean, qv).mean()),
+        "mean_test": float(ndq(mean, qt).mean()),
+        "ridge_val": on_val[best],
+        "ridge_test": float(ndq(quat_normalise((xt @ w).reshape(qt.shape)), qt).mean()),
+        "lambda": best,
+        "own_mean_test": float(ndq(quat_normalise(own.reshape(qt.shape[1:])), qt).mean()),
+    }
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--dataset", default="../shared/data/assembly")
-    root = Path(ap.parse_args().dataset)
+    ap.add_argument("--manifest", default="n15_v3t3", help="splits.json manifest (K, seeds)")
+    args = ap.parse_args()
+    root = Path(args.dataset)
     if not (root / "demos.parquet").exists():
         raise SystemExit(f"{root}/demos.parquet: not found (pass --dataset)")
     demos = pd.read_parquet(root / "demos.parquet")
@@ -120,6 +182,8 @@ def main() -> None:
     by_demo = {str(k): g[["x", "y", "z", *QUAT]].to_numpy() for k, g in traj.groupby("demo_id")}
     print("| task | demos | closest pair (scene mm) | fit at 0 | floor | corr |")
     orientation_rows = []
+    features_of: dict[str, np.ndarray] = {}
+    quats_of: dict[str, np.ndarray] = {}
     for task, rows in demos.groupby("task"):
         length = int(rows["upstream_padded_len"].iloc[0])
         paths, scenes = [], []
@@ -147,6 +211,8 @@ def main() -> None:
                 for d in rows["demo_id"]
             ]
         )  # positions in dm, so one λ suits both kinds of feature
+        features_of.update(zip(rows["demo_id"], features, strict=True))
+        quats_of.update(zip(rows["demo_id"], poses[..., 3:], strict=True))
         ridge = {lam: loo_orientation(poses[..., 3:], features, lam) for lam in (1.0, 10.0, 100.0)}
         best = min(ridge, key=lambda lam: ridge[lam])
         orientation_rows.append(
@@ -157,6 +223,28 @@ def main() -> None:
         )
     print("\n| task | corr(scene, NDQ) | corr(bolt angle, NDQ) | LOO mean | LOO ridge (best λ) |")
     print("\n".join(orientation_rows))
+    splits = io.read_json(root / "splits.json")["files"][args.manifest]["splits"]
+    per_seed: dict[str, list[dict[str, float]]] = {}
+    for task, by_seed in sorted(splits.items()):
+        for seed, roles in sorted(by_seed.items()):
+
+            def role(name: str, task: str = task, roles: dict = roles) -> tuple:
+                ids = [f"{task}/{r}" for r in roles[name]]
+                return np.stack([features_of[d] for d in ids]), np.stack([quats_of[d] for d in ids])
+
+            scores = split_orientation(role("train"), role("valid"), role("test"))
+            per_seed.setdefault(seed, []).append(scores)
+            print(
+                f"{args.manifest} {seed} {task}: "
+                + json.dumps({k: round(v, 4) for k, v in scores.items()})
+            )
+    seed_means = {
+        k: [np.mean([t[k] for t in tasks]) for tasks in per_seed.values()]
+        for k in ("mean_val", "mean_test", "ridge_val", "ridge_test", "own_mean_test")
+    }
+    print(f"\n| NDQ on {args.manifest}, mean (± std) over {len(per_seed)} seeds | value |")
+    for k, v in seed_means.items():
+        print(f"| {k} | {np.mean(v):.4f} ± {np.std(v, ddof=1):.4f} |")
 
 
 if __name__ == "__main__":

@@ -49,12 +49,12 @@ from schemas.params.transformer import TransformerParams
 from tptraj.benchmark import transformer_entry
 from tptraj.cli import positive_int
 from tptraj.data import DemoSet, read_stats
-from tptraj.geometry import axis_vector, ndq
+from tptraj.geometry import axis_vector, ndq, quat_about_axis, yaw_about
 from tptraj.importers import scenes_frame
 from tptraj.models.ensemble import ensemble_mean
 from tptraj.models.reference import RidgeBaseline, object_features
 from tptraj.models.transformer import TPTransformer
-from tptraj.prep.augment import augment_demos
+from tptraj.prep.augment import augment_demos, rotate_about
 
 HERE = Path(__file__).resolve().parent
 XYZ, QUAT = ["x", "y", "z"], ["qx", "qy", "qz", "qw"]
@@ -177,6 +177,35 @@ def shifted(demos: DemoSet, sigma_mm: float, up_axis: str, rng: np.random.Genera
     return replace(demos, scenes=moved[0], trajectories=moved[1])
 
 
+def in_object_heading(demos: DemoSet, individual: str, up_axis: str) -> DemoSet:
+    """`demos` with each demo (scene and trajectory) turned about the vertical line through
+    `individual`'s position by minus that object's heading, so the object faces one way in
+    every demo: a rotated copy maps back onto its recorded demo, shifted. Rigid, so ADE and
+    NDQ are the same in this frame as in the world's."""
+    up = axis_vector(up_axis)
+    at = demos.scenes[demos.scenes["individual"] == individual].set_index("demo_id")
+    missing = set(demos.demo_ids) - set(at.index.astype(str))
+    if missing:
+        raise ValueError(f"canonical.frame: {individual!r} is missing in {sorted(missing)[:3]}")
+    heading = yaw_about(at[QUAT].to_numpy(), up)  # (N,)
+    turn = pd.DataFrame(quat_about_axis(up, -heading), columns=QUAT, index=at.index)
+    pivot = pd.DataFrame(at[XYZ].to_numpy(), columns=XYZ, index=at.index)
+    out = []
+    for table in (demos.scenes, demos.trajectories):
+        assert table is not None
+        keys = table["demo_id"].astype(str)
+        q_rot, centre = turn.loc[list(keys)].to_numpy(), pivot.loc[list(keys)].to_numpy()
+        known = table["has_orientation"].to_numpy(bool) if "has_orientation" in table else None
+        points, quats = rotate_about(table[XYZ].to_numpy(), table[QUAT].to_numpy(), centre, q_rot)
+        assert quats is not None
+        if known is not None:  # unknown orientations stay identity
+            quats[~known] = table[QUAT].to_numpy()[~known]
+        moved = table.copy()
+        moved[XYZ], moved[QUAT] = points, quats
+        out.append(moved)
+    return replace(demos, scenes=out[0], trajectories=out[1])
+
+
 def val_scores(pred: pd.DataFrame, val: DemoSet) -> dict[str, dict[str, float]]:
     """Validation ADE in mm and NDQ per sub-task (mean over its demos), from a normalised
     prediction of the validation demos."""
@@ -221,6 +250,7 @@ def main() -> None:
         "import.start_token": False,
         "jitter.scale": 0.0,  # ridge_jittered's scale; 0: augment_demos alone
         "shift.mm": 0.0,  # shifted's sigma; 0: no translations
+        "canonical.frame": None,  # in_object_heading's object; None: the world frame
     }
     for item in args.overrides:
         key, _, value = item.partition("=")
@@ -254,6 +284,9 @@ def main() -> None:
         if float(special["shift.mm"]) > 0:
             train = shifted(train, float(special["shift.mm"]), up, np.random.default_rng(1))
         val = normalised.split("val")
+        if special["canonical.frame"] is not None:
+            frame = str(special["canonical.frame"])
+            train, val = (in_object_heading(d, frame, up) for d in (train, val))
         started = time.perf_counter()
         predictions, members = [], []
         for member in range(n_members):  # members differ only in their training seed

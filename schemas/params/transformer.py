@@ -92,7 +92,8 @@ class TransformerParams(ParamsSection):
     decoder_stride: int = Field(default=1, ge=1)
     # how an object token carries its orientation: "quaternion" (thesis eq. 3.5) or "matrix"
     # (its 9 rotation-matrix entries: continuous where a quaternion flips sign, e.g. near 180°)
-    object_rotation: Literal["quaternion", "matrix"] = "quaternion"
+    # or "quaternion_positive_w" (the sign with qw ≥ 0: q and −q give one token)
+    object_rotation: Literal["quaternion", "matrix", "quaternion_positive_w"] = "quaternion"
     # "pose": the head outputs the pose (thesis). "offset_from_mean": the head's output is
     # added to the per-task, per-step mean pose of the training trajectories (quaternion
     # renormalised) and starts at zero, so training starts from the mean baseline and the

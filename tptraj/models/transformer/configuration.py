@@ -41,6 +41,9 @@ class Vocabulary:
     # the task's), the quaternion slot left zero; q and −q, and rotations near 180°, then
     # give nearby tokens (a quaternion token jumps there)
     rotation_matrix: bool = False
+    # True: a quaternion token holds the sign with qw ≥ 0, so q and −q (one rotation) give one
+    # token; it still jumps for rotations near 180° (qw ≈ 0), where the matrix does not
+    positive_w: bool = False
 
     @classmethod
     def from_data(
@@ -51,6 +54,7 @@ class Vocabulary:
         rate_hz: float,
         task_steps: dict[str, int] | None = None,
         rotation_matrix: bool = False,
+        positive_w: bool = False,
     ) -> Vocabulary:
         if GRIPPER in object_types:
             raise ValueError(f"scenes.object_type: {GRIPPER!r} is reserved for the gripper token")
@@ -63,6 +67,7 @@ class Vocabulary:
             rate_hz=rate_hz,
             task_steps=steps,
             rotation_matrix=rotation_matrix,
+            positive_w=positive_w,
         )
 
     @property
@@ -105,6 +110,7 @@ class Vocabulary:
             "rate_hz": self.rate_hz,
             "task_steps": list(self.task_steps),
             "rotation_matrix": self.rotation_matrix,
+            "positive_w": self.positive_w,
         }
 
     @classmethod
@@ -116,6 +122,7 @@ class Vocabulary:
             rate_hz=float(data["rate_hz"]),
             task_steps=tuple(int(n) for n in data.get("task_steps", ())),
             rotation_matrix=bool(data.get("rotation_matrix", False)),
+            positive_w=bool(data.get("positive_w", False)),
         )
 
 

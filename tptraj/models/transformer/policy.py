@@ -82,7 +82,9 @@ class Batch:
         )
 
 
-def vocabulary_of(train: DemoSet, rotation_matrix: bool = False) -> Vocabulary:
+def vocabulary_of(
+    train: DemoSet, rotation_matrix: bool = False, positive_w: bool = False
+) -> Vocabulary:
     assert train.trajectories is not None
     t = train.trajectories.sort_values(["demo_id", "step"])
     dt = np.diff(t["t"].to_numpy(np.float64))
@@ -96,6 +98,7 @@ def vocabulary_of(train: DemoSet, rotation_matrix: bool = False) -> Vocabulary:
         rate,
         {str(task): int(n) for task, n in steps.items()},
         rotation_matrix,
+        positive_w,
     )
 
 
@@ -123,7 +126,8 @@ def object_tokens(
         rot = quat_to_matrix(quat_normalise(poses[demo_o, slot_o, 3:7]))  # (n, 3, 3)
         tokens[demo_o, slot_o, vocab.first_rotation_column :] = rot.reshape(-1, 9)
     else:
-        tokens[demo_o, slot_o, 3:7] = poses[demo_o, slot_o, 3:7]
+        q = poses[demo_o, slot_o, 3:7]  # (n, 4)
+        tokens[demo_o, slot_o, 3:7] = np.where(q[:, 3:] < 0, -q, q) if vocab.positive_w else q
     tokens[demo, slot, type_cols[demo, slot]] = 1.0
     tokens[demo, slot, task_cols[demo]] = 1.0
     return tokens
@@ -256,7 +260,9 @@ def ade_per_demo(
         dq = torch.sqrt(dq2 + 1e-12) * orientation[:, None]
         err = torch.sqrt(dp2 + 1e-12) + orientation_weight * dq
     else:
-        raise ValueError(f"orientation_loss: expected 'joint' or 'separate', got {orientation_loss!r}")
+        raise ValueError(
+            f"orientation_loss: expected 'joint' or 'separate', got {orientation_loss!r}"
+        )
     err = err * step_mask
     return err.sum(1) / step_mask.sum(1)
 
@@ -409,7 +415,9 @@ class TPTransformer(TrajectoryModel):
 
     def _fit(self, train: DemoSet, val: DemoSet | None, rng: np.random.Generator) -> None:
         p, ctx = self.config, self.fit_context
-        vocab = vocabulary_of(train, p.object_rotation == "matrix")
+        vocab = vocabulary_of(
+            train, p.object_rotation == "matrix", p.object_rotation == "quaternion_positive_w"
+        )
         cfg = NetworkConfig.from_params(p, vocab)
         data = encode(train, vocab)
         val_data = encode(val, vocab) if val is not None and len(val) else None
