@@ -458,7 +458,6 @@ def test_scene_noise_orientation_floor_is_zero_only_when_the_features_explain_it
     assert mean > 0.05  # the headings differ and the mean cannot know them
     # a near-linear function of a feature: the leave-one-out ridge all but recovers it
     assert noise.loo_orientation(flipped, features, 1e-9) < 0.02 * mean
-    assert np.allclose(noise.sign_fixed(-quats)[..., 3], quats[..., 3])
 
 
 def test_k_sweep_gives_every_k_the_same_optimizer_steps() -> None:

@@ -34,6 +34,15 @@ def test_conjugate_is_inverse(rng: np.random.Generator) -> None:
     assert np.allclose(g.ndq(ident, [0, 0, 0, 1]), 0, atol=1e-12)
 
 
+def test_positive_w_picks_one_sign_of_each_rotation(rng: np.random.Generator) -> None:
+    q = random_quats(rng, 50)
+    flipped = np.where(rng.random((50, 1)) < 0.5, -q, q)
+    fixed = g.quat_positive_w(flipped)
+    assert np.all(fixed[:, 3] >= 0)
+    assert np.allclose(fixed, g.quat_positive_w(-flipped))  # q and -q: one representative
+    assert np.allclose(np.abs(np.sum(fixed * q, axis=1)), 1.0)  # the same rotations
+
+
 def test_scalar_first_conversion() -> None:
     assert np.allclose(g.quat_from_scalar_first([0.5, 0.1, 0.2, 0.3]), [0.1, 0.2, 0.3, 0.5])
 

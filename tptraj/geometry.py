@@ -101,6 +101,13 @@ def quat_about_axis(axis: ArrayLike, angle: ArrayLike) -> FloatArray:
     return np.concatenate([np.sin(half) * axis, np.cos(half)], axis=-1)
 
 
+def quat_positive_w(q: ArrayLike) -> FloatArray:
+    """Quaternions (..., 4) with qw ≥ 0: q and −q are one rotation, so one representative of
+    each (a feature that does not jump between them; it still jumps across qw = 0, 180°)."""
+    q = np.asarray(q, dtype=np.float64)
+    return np.where(q[..., 3:] < 0, -q, q)
+
+
 def quat_continuous(q: ArrayLike) -> FloatArray:
     """Flip signs along a sequence so consecutive quaternions have q_t · q_{t-1} ≥ 0.
 

@@ -75,7 +75,7 @@ import numpy as np
 import pandas as pd
 
 from tptraj import io
-from tptraj.geometry import ndq, quat_angle, quat_normalise
+from tptraj.geometry import ndq, quat_angle, quat_normalise, quat_positive_w
 
 # the objects each sub-task moves or places onto (the bin of action_1 is unreliable upstream)
 QUAT = ["qx", "qy", "qz", "qw"]
@@ -92,11 +92,6 @@ def pair_distances(trajectories: np.ndarray, scenes: np.ndarray) -> tuple[np.nda
     traj = np.linalg.norm(trajectories[i] - trajectories[j], axis=-1).mean(axis=1)
     scene = np.linalg.norm(scenes[i] - scenes[j], axis=-1).max(axis=1)
     return scene, traj
-
-
-def sign_fixed(q: np.ndarray) -> np.ndarray:
-    """Quaternions (..., 4) with qw ≥ 0, so that q and −q give the same regression features."""
-    return np.where(q[..., 3:] < 0, -q, q)
 
 
 def loo_orientation(quats: np.ndarray, features: np.ndarray, lam: float | None) -> float:
@@ -175,7 +170,7 @@ def main() -> None:
         )
     }
     quat = {
-        (str(d), str(o)): sign_fixed(np.array(q, float))
+        (str(d), str(o)): quat_positive_w(np.array(q, float))
         for d, o, *q in initial[["demo_id", "individual", *QUAT]].itertuples(index=False)
     }
     individuals = sorted(initial["individual"].astype(str).unique())

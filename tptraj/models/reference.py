@@ -33,7 +33,13 @@ import pandas as pd
 from schemas.params.baselines import FrameMeanConfig, MeanConfig, RidgeConfig
 from tptraj import io
 from tptraj.data import DemoSet
-from tptraj.geometry import FloatArray, ndq, quat_align_sequences, quat_normalise
+from tptraj.geometry import (
+    FloatArray,
+    ndq,
+    quat_align_sequences,
+    quat_normalise,
+    quat_positive_w,
+)
 from tptraj.models.frames import (
     FrameGaussianModel,
     FrameSpec,
@@ -164,7 +170,7 @@ def object_pose_features(demos: DemoSet, objects: list[str]) -> FloatArray:
         parts = []
         for o in objects:
             p, q, known = lookup_object(table, d, o, why)
-            parts += [p, (np.sign(q[3]) or 1.0) * q if known else np.zeros(4)]
+            parts += [p, quat_positive_w(q) if known else np.zeros(4)]
         rows.append(np.concatenate(parts))
     return np.stack(rows)
 

@@ -30,7 +30,7 @@ from tqdm import tqdm
 from schemas.params.transformer import TransformerParams
 from tptraj import io
 from tptraj.data import POSE, DemoSet
-from tptraj.geometry import quat_mean_grouped, quat_normalise, quat_to_matrix
+from tptraj.geometry import quat_mean_grouped, quat_normalise, quat_positive_w, quat_to_matrix
 from tptraj.models.protocol import TrajectoryModel, register
 from tptraj.models.transformer.configuration import (
     GRIPPER,
@@ -127,7 +127,7 @@ def object_tokens(
         tokens[demo_o, slot_o, vocab.first_rotation_column :] = rot.reshape(-1, 9)
     else:
         q = poses[demo_o, slot_o, 3:7]  # (n, 4)
-        tokens[demo_o, slot_o, 3:7] = np.where(q[:, 3:] < 0, -q, q) if vocab.positive_w else q
+        tokens[demo_o, slot_o, 3:7] = quat_positive_w(q) if vocab.positive_w else q
     tokens[demo, slot, type_cols[demo, slot]] = 1.0
     tokens[demo, slot, task_cols[demo]] = 1.0
     return tokens
