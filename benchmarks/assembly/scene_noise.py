@@ -94,10 +94,16 @@ def pair_distances(trajectories: np.ndarray, scenes: np.ndarray) -> tuple[np.nda
     return scene, traj
 
 
+def aligned_per_step(quats: np.ndarray) -> np.ndarray:
+    """quats (N, T, 4) with each step's sign agreeing with the first demo's at that step (a
+    per-step regression target; not `quat_align_sequences`, which flips whole sequences)."""
+    return np.where(np.sum(quats * quats[:1], axis=-1, keepdims=True) < 0, -quats, quats)
+
+
 def loo_orientation(quats: np.ndarray, features: np.ndarray, lam: float | None) -> float:
     """Leave-one-out NDQ of a per-step predictor of quats (N, T, 4) from features (N, F):
     the per-step mean (lam None) or a ridge regression with penalty lam."""
-    quats = np.where(np.sum(quats * quats[:1], axis=-1, keepdims=True) < 0, -quats, quats)
+    quats = aligned_per_step(quats)
     scores = []
     for i in range(len(quats)):
         rest = np.delete(np.arange(len(quats)), i)
@@ -111,16 +117,12 @@ def loo_orientation(quats: np.ndarray, features: np.ndarray, lam: float | None) 
     return float(np.mean(scores))
 
 
-def ridge_orientation(
-    features: np.ndarray, quats: np.ndarray, lam: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Per-step ridge of quats (N, T, 4) on features (N, F), penalty lam (the last feature is
-    the constant 1, penalised alike: λ ≤ 1000 barely moves it) -> weights (F, T·4) and the
-    reference (T, 4) that the quaternions' signs were aligned to."""
-    reference = quats[0]
-    aligned = np.where(np.sum(quats * reference, axis=-1, keepdims=True) < 0, -quats, quats)
-    a, y = features, aligned.reshape(len(aligned), -1)
-    return np.linalg.solve(a.T @ a + lam * np.eye(a.shape[1]), a.T @ y), reference
+def ridge_orientation(features: np.ndarray, quats: np.ndarray, lam: float) -> np.ndarray:
+    """Per-step ridge of quats (N, T, 4), aligned per step, on features (N, F), penalty lam
+    (the last feature is the constant 1, penalised alike: λ ≤ 1000 barely moves it) -> weights
+    (F, T·4)."""
+    a, y = features, aligned_per_step(quats).reshape(len(quats), -1)
+    return np.linalg.solve(a.T @ a + lam * np.eye(a.shape[1]), a.T @ y)
 
 
 def split_orientation(
@@ -133,14 +135,14 @@ def split_orientation(
     (N, T, 4)). Returns the train per-step mean's NDQ on val and test, the ridge's (λ chosen on
     the val NDQ) on val and test, the chosen λ, and the test demos' own per-step mean on test."""
     (x, q), (xv, qv), (xt, qt) = train, val, test
-    mean = quat_normalise(ridge_orientation(np.ones((len(q), 1)), q, 0.0)[0].reshape(q.shape[1:]))
+    mean = quat_normalise(ridge_orientation(np.ones((len(q), 1)), q, 0.0).reshape(q.shape[1:]))
     on_val = {}
     for lam in lambdas:
-        w, _ = ridge_orientation(x, q, lam)
+        w = ridge_orientation(x, q, lam)
         on_val[lam] = float(ndq(quat_normalise((xv @ w).reshape(qv.shape)), qv).mean())
     best = min(on_val, key=lambda lam: on_val[lam])
-    w, _ = ridge_orientation(x, q, best)
-    own, _ = ridge_orientation(np.ones((len(qt), 1)), qt, 0.0)
+    w = ridge_orientation(x, q, best)
+    own = ridge_orientation(np.ones((len(qt), 1)), qt, 0.0)
     return {
         "mean_val": float(ndq(mean, qv).mean()),
         "mean_test": float(ndq(mean, qt).mean()),
