@@ -30,8 +30,16 @@ from tptraj.perception.dlc import (
     match_dlc_name,
     read_dlc_csv,
 )
-from tptraj.perception.ndi import NdiFormatError, read_labview_txt, read_ndi_track_csv
+from tptraj.perception.ndi import (
+    NdiFormatError,
+    read_labview_txt,
+    read_ndi_capi_csv,
+    read_ndi_track_csv,
+    read_tracker,
+)
 from tptraj.perception.session import on_camera_frames
+from tptraj.sim import writers
+from tptraj.sim.tracker import NdiRecording
 
 # ../shared beside the project root (as the checkout and CI lay it out)
 REAL = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "realfiles"
@@ -619,6 +627,139 @@ def test_ndi_sentinel_and_states_are_gaps(tmp_path: Path) -> None:
     assert t.n_high_error == 1
     with pytest.raises(NdiFormatError, match=r"row 2: expected exactly one tool block .*'other'"):
         read_ndi_track_csv(path, "other")
+
+
+# --- NDI CAPI sample CSV (formats.md §4b) -------------------------------------------------------
+
+
+def _recording(n: int = 8) -> NdiRecording:
+    """A tool recording with rows 2 and 5 missing, row 3 a 1.5 mm marker fit, one marker off."""
+    rng = np.random.default_rng(7)
+    q = rng.normal(size=(n, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    ok = np.ones(n, bool)
+    ok[[2, 5]] = False
+    error = np.full(n, 0.2)
+    error[3] = 1.5
+    off = np.zeros((n, 4), bool)
+    off[4, 1] = True
+    return NdiRecording(
+        frame=100 + 5 * np.arange(n),
+        time=1.7e9 + np.arange(n) / 12.5,
+        ok=ok,
+        pos=rng.uniform(-500, 500, size=(n, 3)) + np.array([0.0, 0.0, -1800.0]),
+        quat=q,
+        error=error,
+        markers=rng.uniform(-500, 500, size=(n, 4, 3)),
+        marker_off_angle=off,
+    )
+
+
+def test_capi_csv_reads_as_the_track_csv_of_the_same_recording(tmp_path: Path) -> None:
+    rec = _recording()
+    track, capi = tmp_path / "track.csv", tmp_path / "gripper.csv"
+    track.write_text(writers.ndi_track_csv(rec))
+    capi.write_text(writers.ndi_capi_csv(rec))
+    a, b = read_ndi_track_csv(track, "gripper"), read_tracker(capi, "gripper")
+    assert b.tool == "gripper s/n:3A5F1200"
+    assert b.valid.tolist() == rec.ok.tolist() == a.valid.tolist()
+    assert np.array_equal(b.frame, rec.frame)
+    for name in ("p", "q", "error"):
+        assert np.array_equal(getattr(b, name), getattr(a, name), equal_nan=True), name
+    assert np.allclose(b.p[rec.ok], rec.pos[rec.ok], atol=5e-4)
+    assert np.allclose(np.abs(np.sum(b.q * rec.quat, axis=1))[rec.ok], 1.0, atol=1e-5)
+    assert b.n_high_error == a.n_high_error == 1
+    assert np.isnan(b.time).all()  # the sample writes no timestamps
+
+
+# two tools; the first row lists 3 markers of the first tool and the second 2, so the second
+# tool's fields sit at other columns than the header's (which follows the first row)
+CAPI_TWO_TOOLS = (
+    "#Tools,ToolInfo,Frame#,PortHandle,Face#,timespec_s,timespec_ns,TransformStatus,Q0,Qx,Qy,Qz,"
+    "Tx,Ty,Tz,Error,#Markers,Marker0.Status,Tx,Ty,Tz,Marker1.Status,Tx,Ty,Tz,Marker2.Status,Tx,Ty,"
+    "Tz,ToolInfo,Frame#,PortHandle,Face#,timespec_s,timespec_ns,TransformStatus,Q0,Qx,Qy,Qz,Tx,Ty,"
+    "Tz,Error,#Markers\n"
+    "2,8700449 s/n:A1,7,Port:1,1,100,0,Enabled,1,0,0,0,1,2,3,0.1,3,OK,1,1,1,OK,2,2,2,Missing,,,,"
+    "8700339 s/n:B2,7,Port:2,1,100,0,Enabled,0.8,0,0.6,0,10,20,-1800,0.2,0\n"
+    "2,8700449 s/n:A1,10,Port:1,1,100,50000000,Enabled,1,0,0,0,1,2,3,0.1,2,OK,1,1,1,OK,2,2,2,"
+    "8700339 s/n:B2,10,Port:2,0,100,50000000,Missing,,,,,,,,,0\n"
+    "2,8700449 s/n:A1,13,Port:1,1,100,100000000,Enabled,1,0,0,0,1,2,3,0.1,0,"
+    "8700339 s/n:B2,13,Port:2,2,100,100000000,PartiallyOutOfVolume,0.8,0,0.6,0,11,21,-1801,0.3,1,"
+    "OK,5,5,5\n"
+    "2,8700449 s/n:A1,16,Port:1,1,100,150000000,Enabled,1,0,0,0,1,2,3,0.1,0,"
+    "8700339 s/n:B2,16,Port:2,2,100,150000000,Enabled,0,0,0,1,12,22,-1802,1.2,0\n"
+)
+
+
+def test_capi_csv_walks_each_row_by_its_own_marker_counts(tmp_path: Path) -> None:
+    path = tmp_path / "two.csv"
+    path.write_text(CAPI_TWO_TOOLS)
+    t = read_ndi_capi_csv(path, "8700339")
+    assert t.tool == "8700339 s/n:B2" and t.frame.tolist() == [7, 10, 13, 16]
+    # only Enabled transforms are poses (a partially out-of-volume one is a gap, as in §4a)
+    assert t.valid.tolist() == [True, False, False, True]
+    assert t.p[0].tolist() == [10, 20, -1800] and t.p[3].tolist() == [12, 22, -1802]
+    assert t.q[0] == pytest.approx([0.0, 0.6, 0.0, 0.8]) and t.q[3].tolist() == [0, 0, 1, 0]
+    assert np.allclose(t.time - t.time[0], [0, 0.05, 0.10, 0.15]) and t.n_high_error == 1
+    assert read_ndi_capi_csv(path, "8700449").valid.all()
+    for ambiguous in ("8700", None):  # in both labels; no choice with two tools
+        with pytest.raises(NdiFormatError, match=r"row 2: expected exactly one tool whose"):
+            read_ndi_capi_csv(path, ambiguous)
+
+
+CAPI_REJECTS = [
+    ("no_capi_header", _set(1, 1, "Tools"), r"row 1 column 1: expected '#Tools'"),
+    (
+        "missing_column",
+        lambda t: t.replace(",TransformStatus,", ",Status,", 1),
+        r"row 1: required column 'TransformStatus' missing in tool block 1",
+    ),
+    (
+        "unknown_status",
+        _set(3, 6, "Lost"),
+        r"row 3 column TransformStatus: unknown status 'Lost'",
+    ),
+    (
+        "tool_count",
+        _set(4, 1, "2"),
+        r"row 4 column #Tools: tool count 2 disagrees with the header's 1 tool blocks",
+    ),
+    (
+        "marker_count_not_an_integer",
+        _set(2, 15, "four"),
+        r"row 2 column 15: expected tool 1's #Markers \(an integer\) after its 14 fields",
+    ),
+    (
+        "row_shorter_than_its_markers",
+        lambda t: _edit_line(t, 2, lambda cells: cells[:-2]),
+        r"row 2: 29 columns, expected 31 from its tool count and marker counts",
+    ),
+    (
+        "values_past_its_markers",
+        lambda t: _edit_line(t, 2, lambda cells: [*cells, "9"]),
+        r"row 2: 32 columns, expected 31",
+    ),
+    ("frame_duplicated", _set(3, 3, "100"), r"row 3 column Frame#: frame numbers duplicated"),
+    ("frame_not_an_integer", _set(3, 3, "1e2"), r"row 3 column Frame#: expected an integer"),
+    (
+        "quat_not_unit",
+        _set(2, 7, "0.5"),
+        r"row 2 column Q0: quaternion norm .*expected 1 ± 0.001",
+    ),
+    ("not_a_number", _set(2, 11, "x"), r"row 2 column Tx: expected a number, got 'x'"),
+]
+
+
+@pytest.mark.parametrize(
+    ("name", "edit", "message"), CAPI_REJECTS, ids=[r[0] for r in CAPI_REJECTS]
+)
+def test_capi_reject_rules(
+    tmp_path: Path, name: str, edit: Callable[[str], str], message: str
+) -> None:
+    path = tmp_path / f"{name}.csv"
+    path.write_text(edit(writers.ndi_capi_csv(_recording())))
+    with pytest.raises(NdiFormatError, match=re.escape(str(path)) + ".*" + message):
+        read_ndi_capi_csv(path, "gripper")
 
 
 # --- LabVIEW .txt (formats.md §4c) ---------------------------------------------------------------

@@ -1,5 +1,5 @@
-"""NDI tracker readers (formats.md §4): the NDI Track CSV export (a) and the lab's LabVIEW
-`.txt` log (c).
+"""NDI tracker readers (formats.md §4): the NDI Track CSV export (a), the NDI CAPI sample's
+CSV (b) and the lab's LabVIEW `.txt` log (c).
 
 Both return a `ToolTrack` in scalar-last quaternions. Non-OK states, sentinel values
 (|v| > 1e20) and unseen tools (all zeros in the LabVIEW log) become gaps (`valid` false), never
@@ -26,6 +26,28 @@ KNOWN_STATES = frozenset(
     {"OK", "Missing", "Too Few Markers", "Disabled", "Partially Out of Volume", "Out of Volume"}
 )
 POSE_COLUMNS = ("Q0", "Qx", "Qy", "Qz", "Tx", "Ty", "Tz", "Error")
+# the CAPI sample's TransformStatus::toString values; "Missing" replaces the status and the 8
+# pose values of a missing transform ("Missing" plus 8 empty fields)
+CAPI_STATES = frozenset(
+    {
+        "Enabled",
+        "PartiallyOutOfVolume",
+        "OutOfVolume",
+        "TooFewMarkers",
+        "Inteference",  # sic: NDI's spelling
+        "BadTransformFit",
+        "DataBufferLimit",
+        "AlgorithmLimit",
+        "FellBehind",
+        "OutOfSynch",
+        "ProcessingError",
+        "ToolMissing",
+        "TrackingNotEnabled",
+        "ToolUnplugged",
+        "Missing",
+    }
+)
+CAPI_TOOL_COLUMNS = ("ToolInfo", "Frame#", "TransformStatus", *POSE_COLUMNS, "#Markers")
 
 
 class NdiFormatError(ValueError):
@@ -110,6 +132,40 @@ def _float(path: str, row: int, col: str, cell: str) -> float:
         ) from None
 
 
+def _tool_count(path: str, row: int, cell: str, expected: int, col: str) -> int:
+    try:
+        count = int(cell)
+    except ValueError:
+        raise NdiFormatError(
+            f"{path}: row {row} column {col}: expected the tool count, got {cell!r}"
+        ) from None
+    if count != expected:
+        raise NdiFormatError(
+            f"{path}: row {row} column {col}: tool count {count} disagrees "
+            f"with the header's {expected} tool blocks"
+        )
+    return count
+
+
+def _csv_track(
+    path: str,
+    label: str,
+    rows: np.ndarray,
+    frame: np.ndarray,
+    time: FloatArray,
+    vals: FloatArray,
+    valid: np.ndarray,
+    columns: tuple[str, str],
+) -> ToolTrack:
+    """The checked track of a CSV export; vals: (N, 8) Q0, Qx, Qy, Qz, Tx, Ty, Tz, Error;
+    columns: the file's names of its frame and time columns, for the messages."""
+    _check_order(path, rows, frame, time, *columns)
+    q, valid = _check_pose(path, rows, vals[:, :4], vals[:, 4:7], valid, "Q0")
+    pos = np.where(valid[:, None], vals[:, 4:7], np.nan)
+    err = np.where(valid, vals[:, 7], np.nan)
+    return ToolTrack(path, label, frame, time, pos, q, valid, err, int(np.sum(err > 1.0)))
+
+
 def read_ndi_track_csv(path: str | Path, tool: str | None = None) -> ToolTrack:
     """NDI Track CSV export (formats.md §4a). Columns are located by header name; each tool
     block starts at a header cell beginning with 'Port'. `tool` picks the block whose port
@@ -168,17 +224,7 @@ def read_ndi_track_csv(path: str | Path, tool: str | None = None) -> ToolTrack:
             raise NdiFormatError(
                 f"{p}: row {r}: {len(cells)} columns, expected the header's {len(header)}"
             )
-        try:
-            count = int(cells[0])
-        except ValueError:
-            raise NdiFormatError(
-                f"{p}: row {r} column Tools: expected the tool count, got {cells[0]!r}"
-            ) from None
-        if count != len(blocks):
-            raise NdiFormatError(
-                f"{p}: row {r} column Tools: tool count {count} disagrees "
-                f"with the header's {len(blocks)} tool blocks"
-            )
+        _tool_count(p, r, cells[0], len(blocks), "Tools")
         state = cells[cols["State"]].strip()
         if state not in KNOWN_STATES:
             raise NdiFormatError(
@@ -196,21 +242,94 @@ def read_ndi_track_csv(path: str | Path, tool: str | None = None) -> ToolTrack:
         valid[i] = state == "OK"
         if valid[i]:
             vals[i] = [_float(p, r, c, cells[cols[c]]) for c in POSE_COLUMNS]
-    _check_order(p, line, frame, time, "Frame", "Time [sec]")
-    q, valid = _check_pose(p, line, vals[:, :4], vals[:, 4:7], valid, "Q0")
-    pos = np.where(valid[:, None], vals[:, 4:7], np.nan)
-    err = np.where(valid, vals[:, 7], np.nan)
-    return ToolTrack(
-        p,
-        labels[0][pick] if labels else header[s],
-        frame,
-        time,
-        pos,
-        q,
-        valid,
-        err,
-        int(np.sum(err > 1.0)),
-    )
+    label = labels[0][pick] if labels else header[s]
+    return _csv_track(p, label, line, frame, time, vals, valid, ("Frame", "Time [sec]"))
+
+
+def read_ndi_capi_csv(path: str | Path, tool: str | None = None) -> ToolTrack:
+    """NDI CAPI sample CSV (formats.md §4b): `#Tools`, then per tool `ToolInfo, Frame#,
+    PortHandle, Face#, TransformStatus, Q0…Tz, Error, #Markers` and 4 fields (status, x, y, z)
+    per marker. A row's marker count can differ from the header's (the header is written from
+    the first row's), so each row is walked tool by tool from its own `#Markers`, and the tool
+    fields are located by name within the first tool block of the header. `tool` picks the tool
+    whose ToolInfo (`<tool id> s/n:<serial>`) contains it (required when there are several).
+    Only `Enabled` transforms are poses, as only `OK` is in a Track CSV; timestamps come from
+    `timespec_s` + `timespec_ns` columns where a recorder added them, else NaN."""
+    p = str(path)
+    with open(path, encoding="utf-8-sig", newline="") as handle:
+        rows = [r for r in csv.reader(handle)]
+    header = [c.strip() for c in rows[0]] if rows else []
+    if not header or header[0] != "#Tools":
+        raise NdiFormatError(
+            f"{p}: row 1 column 1: expected '#Tools', got {header[0] if header else ''!r}"
+        )
+    starts = [i for i, c in enumerate(header) if c == "ToolInfo"]
+    if not starts:
+        raise NdiFormatError(f"{p}: row 1: required column 'ToolInfo' missing (no tool block)")
+    first = header[starts[0] :]
+    if "#Markers" not in first:
+        raise NdiFormatError(f"{p}: row 1: required column '#Markers' missing in tool block 1")
+    fields = first[: first.index("#Markers") + 1]  # one tool's fields before its markers
+    absent = [name for name in CAPI_TOOL_COLUMNS if name not in fields]
+    if absent:
+        raise NdiFormatError(f"{p}: row 1: required column '{absent[0]}' missing in tool block 1")
+    at = {name: fields.index(name) for name in fields}
+    stamped = "timespec_s" in at and "timespec_ns" in at
+    data = [(i + 1, r) for i, r in enumerate(rows[1:], start=1) if any(c.strip() for c in r)]
+    n = len(data)
+    line = np.array([r for r, _ in data], dtype=np.int64)
+    frame = np.zeros(n, np.int64)
+    time = np.full(n, np.nan)
+    vals = np.full((n, 8), np.nan)
+    valid = np.zeros(n, bool)
+    pick, label = 0, ""
+    for i, (r, cells) in enumerate(data):
+        count = _tool_count(p, r, cells[0], len(starts), "#Tools")
+        blocks, column = [], 1
+        for b in range(count):
+            block = [c.strip() for c in cells[column : column + len(fields)]]
+            markers = block[at["#Markers"]] if len(block) == len(fields) else ""
+            if not markers.isdigit():
+                raise NdiFormatError(
+                    f"{p}: row {r} column {column + at['#Markers'] + 1}: expected tool {b + 1}'s "
+                    f"#Markers (an integer) after its {len(fields)} fields, got {markers!r}"
+                )
+            blocks.append(block)
+            column += len(fields) + 4 * int(markers)
+        if column > len(cells) or any(c.strip() for c in cells[column:]):
+            raise NdiFormatError(
+                f"{p}: row {r}: {len(cells)} columns, expected {column} from its tool count and "
+                "marker counts"
+            )
+        if i == 0:
+            labels = [blk[at["ToolInfo"]] for blk in blocks]
+            if tool is not None or count > 1:
+                hits = [b for b, lab in enumerate(labels) if tool is not None and tool in lab]
+                if len(hits) != 1:
+                    raise NdiFormatError(
+                        f"{p}: row {r}: expected exactly one tool whose ToolInfo contains "
+                        f"{tool!r}, got {labels}"
+                    )
+                pick = hits[0]
+            label = labels[pick]
+        block = blocks[pick]
+        state = block[at["TransformStatus"]]
+        if state not in CAPI_STATES:
+            raise NdiFormatError(
+                f"{p}: row {r} column TransformStatus: unknown status {state!r}, expected one "
+                f"of {sorted(CAPI_STATES)}"
+            )
+        cell = block[at["Frame#"]]
+        if not cell.isdigit():
+            raise NdiFormatError(f"{p}: row {r} column Frame#: expected an integer, got {cell!r}")
+        frame[i] = int(cell)
+        if stamped:
+            seconds, nanos = (_float(p, r, c, block[at[c]]) for c in ("timespec_s", "timespec_ns"))
+            time[i] = seconds + 1e-9 * nanos
+        valid[i] = state == "Enabled"
+        if valid[i]:
+            vals[i] = [_float(p, r, c, block[at[c]]) for c in POSE_COLUMNS]
+    return _csv_track(p, label, line, frame, time, vals, valid, ("Frame#", "timespec_s"))
 
 
 _LABVIEW_TOOL = re.compile(r"^Tool\s+(\d+)\s*:(.*)$")
@@ -295,7 +414,10 @@ def read_labview_txt(path: str | Path, tool: str) -> ToolTrack:
 
 
 def read_tracker(path: str | Path, tool: str) -> ToolTrack:
-    """Dispatch on the file type: `.txt` → LabVIEW log, otherwise NDI Track CSV."""
+    """Dispatch on the file: `.txt` → LabVIEW log; a first cell `#Tools` → CAPI sample CSV;
+    otherwise NDI Track CSV (whose reader names what it expected)."""
     if Path(path).suffix.lower() == ".txt":
         return read_labview_txt(path, tool)
-    return read_ndi_track_csv(path, tool)
+    with open(path, encoding="utf-8-sig", newline="") as handle:
+        capi = handle.readline().startswith("#Tools")
+    return read_ndi_capi_csv(path, tool) if capi else read_ndi_track_csv(path, tool)

@@ -223,7 +223,8 @@ def triangulate_demos(
 
 
 def read_demo_tracker(raw: str | Path, demo: DemoEntry, tool: str) -> ToolTrack:
-    """`<demo>/gripper.csv` (NDI Track CSV), else the demo's one LabVIEW `.txt` log."""
+    """`<demo>/gripper.csv` (NDI Track or CAPI-sample CSV), else the demo's one LabVIEW `.txt`
+    log."""
     d = Path(raw) / demo.demo_id
     path = d / "gripper.csv"
     if not path.exists():

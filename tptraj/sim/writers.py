@@ -1,6 +1,6 @@
 """Writers of the real lab formats (formats.md): DeepLabCut multi-animal CSV, NDI Track CSV,
-the session JSON files and demos.csv. Text is built in memory with fixed float formatting so
-the same inputs always give the same bytes.
+the NDI CAPI sample's CSV, the session JSON files and demos.csv. Text is built in memory with
+fixed float formatting so the same inputs always give the same bytes.
 """
 
 from __future__ import annotations
@@ -101,6 +101,34 @@ def ndi_track_csv(rec: NdiRecording, port: str = "0x01") -> str:
             body = ["Missing"] + [NDI_SENTINEL] * 7 + ["0", str(n_markers)]
             body += ["Missing", NDI_SENTINEL, NDI_SENTINEL, NDI_SENTINEL] * n_markers
         lines.append(",".join(head + body))
+    return "\n".join(lines) + "\n"
+
+
+def ndi_capi_csv(rec: NdiRecording, port_handle: int = 1) -> str:
+    """The NDI CAPI sample's CSV (formats.md §4b) of one tool as text, as its `writeCSV` lays
+    it out: `#Tools`, then ToolInfo, Frame#, PortHandle, Face#, TransformStatus, Q0…Tz, Error,
+    #Markers and Marker<m>.Status, Tx, Ty, Tz per marker. A missing transform is `Missing`
+    and 8 empty fields, a missing marker its status and 3 empty fields."""
+    n_markers = rec.markers.shape[1]
+    header = ["#Tools", "ToolInfo", "Frame#", "PortHandle", "Face#", "TransformStatus"]
+    header += ["Q0", "Qx", "Qy", "Qz", "Tx", "Ty", "Tz", "Error", "#Markers"]
+    for m in range(n_markers):
+        header += [f"Marker{m}.Status", "Tx", "Ty", "Tz"]
+    q = _fmt(np.concatenate([rec.quat[:, 3:4], rec.quat[:, :3]], axis=1), "%.6f")
+    t = _fmt(rec.pos, "%.3f")
+    err = _fmt(rec.error, "%.4f")
+    mk = _fmt(rec.markers, "%.3f")
+    lines = [",".join(header)]
+    for k in range(len(rec.frame)):
+        row = ["1", f"{TOOL_NAME} s/n:{TOOL_SERIAL}", str(int(rec.frame[k])), f"Port:{port_handle}"]
+        if rec.ok[k]:
+            row += ["1", "Enabled", *q[k], *t[k], err[k], str(n_markers)]
+            for j in range(n_markers):
+                row += ["OutOfVolume" if rec.marker_off_angle[k, j] else "OK", *mk[k, j]]
+        else:
+            row += ["1", "Missing", *[""] * 8, str(n_markers)]
+            row += ["Missing", "", "", ""] * n_markers
+        lines.append(",".join(row))
     return "\n".join(lines) + "\n"
 
 
