@@ -25,6 +25,8 @@ from tptraj.perception.calibration import (
 )
 from tptraj.perception.dlc import (
     DlcFormatError,
+    DlcTable,
+    check_image_extent,
     check_stereo_pair,
     find_dlc_file,
     match_dlc_name,
@@ -340,6 +342,36 @@ def test_dlc_pair_rules(tmp_path: Path) -> None:
     offset = replace(left, frames=left.frames + 2)
     with pytest.raises(DlcFormatError, match=r"left has 6 frames, right 6, 4 of them in one"):
         check_stereo_pair(left, offset)
+
+
+def test_dlc_coordinates_in_a_quarter_of_the_calibrated_image_are_refused() -> None:
+    """formats.md §3: the image size must agree with the DLC coordinate range, in the other
+    direction too: a video at half the calibration's resolution puts every detection in the
+    image's top-left quarter."""
+    rng = np.random.default_rng(3)
+    full = rng.uniform([100.0, 80.0], [1800.0, 1000.0], size=(30, 2, 1, 2))  # (F, K, C, 2)
+
+    def table(xy: np.ndarray, name: str) -> DlcTable:
+        keys = [("cup1", "rim"), ("cup1", "handle")]
+        return DlcTable(name, np.arange(len(xy)), keys, xy, np.ones(xy.shape[:3]), {})
+
+    shifted = full - np.array([40.0, 0.0])  # the right view's disparity
+    left, right = table(full, "l.csv"), table(shifted, "r.csv")
+    check_image_extent(left, right, (1920, 1080))  # a full-size video passes
+    half_l, half_r = table(full / 2, "l.csv"), table(shifted / 2, "r.csv")
+    with pytest.raises(
+        DlcFormatError,
+        match=r"l.csv / r.csv: every detection lies within the top-left quarter of the "
+        r"calibrated 1920×1080 image \(left 60 detections up to .*downscaled video",
+    ):
+        check_image_extent(half_l, half_r, (1920, 1080))
+    # one view reaching past the middle, or too few detections to tell, pass
+    wide = half_r.xy.copy()
+    wide[0, 0, 0] = [1500.0, 500.0]
+    check_image_extent(half_l, replace(half_r, xy=wide), (1920, 1080))
+    few = half_l.xy.copy()
+    few[5:] = np.nan
+    check_image_extent(replace(half_l, xy=few), half_r, (1920, 1080))
 
 
 # --- calibration and session files (formats.md §3) -------------------------------------------

@@ -137,6 +137,29 @@ def test_object_heading_frame_maps_each_rotated_copy_onto_its_demo_shifted() -> 
         )
 
 
+def test_orientation_only_heading_frame_turns_the_gripper_quaternions_alone() -> None:
+    from tptraj.geometry import ndq
+
+    demos = aligned_demos(np.random.default_rng(6), {"a": 6})
+    aug = AugmentParams(copies=2, angle_min_deg=-45.0, angle_max_deg=45.0)
+    rotated = augment_demos(demos, aug, "y", np.random.default_rng(0))
+    anchor = str(rotated.scenes["individual"].iloc[0])
+    both = _val_sweep().in_object_heading(rotated, anchor, "y")
+    out = _val_sweep().in_object_heading(rotated, anchor, "y", orientation_only=True)
+    assert out.trajectories is not None and both.trajectories is not None
+    assert rotated.trajectories is not None
+    assert out.scenes.equals(rotated.scenes)  # the tokens stay in the world frame
+    key = ["demo_id", "step"]
+    o, b, r = (
+        t.sort_values(key) for t in (out.trajectories, both.trajectories, rotated.trajectories)
+    )
+    assert np.array_equal(o[XYZ].to_numpy(), r[XYZ].to_numpy())  # and so do the positions
+    quat = ["qx", "qy", "qz", "qw"]
+    # the gripper's quaternions are the whole frame's (where a copy's equal its demo's)
+    assert np.max(ndq(o[quat].to_numpy(), b[quat].to_numpy())) < 1e-12
+    assert np.max(ndq(o[quat].to_numpy(), r[quat].to_numpy())) > 1e-3
+
+
 @pytest.mark.parametrize(("flag", "value"), [("--threads", "0"), ("--members", "0")])
 def test_counts_below_one_are_refused_with_the_flag_named(flag: str, value: str) -> None:
     # before: --threads 0 fell back to train.threads without a word

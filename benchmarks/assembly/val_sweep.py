@@ -177,11 +177,15 @@ def shifted(demos: DemoSet, sigma_mm: float, up_axis: str, rng: np.random.Genera
     return replace(demos, scenes=moved[0], trajectories=moved[1])
 
 
-def in_object_heading(demos: DemoSet, individual: str, up_axis: str) -> DemoSet:
+def in_object_heading(
+    demos: DemoSet, individual: str, up_axis: str, orientation_only: bool = False
+) -> DemoSet:
     """`demos` with each demo (scene and trajectory) turned about the vertical line through
     `individual`'s position by minus that object's heading, so the object faces one way in
     every demo: a rotated copy maps back onto its recorded demo, shifted. Rigid, so ADE and
-    NDQ are the same in this frame as in the world's."""
+    NDQ are the same in this frame as in the world's. `orientation_only`: only the gripper's
+    quaternions are turned (the scene and the positions stay in the world frame), so the
+    network predicts the grasp's orientation relative to the object's heading."""
     up = axis_vector(up_axis)
     at = demos.scenes[demos.scenes["individual"] == individual].set_index("demo_id")
     missing = set(demos.demo_ids) - set(at.index.astype(str))
@@ -193,6 +197,9 @@ def in_object_heading(demos: DemoSet, individual: str, up_axis: str) -> DemoSet:
     out = []
     for table in (demos.scenes, demos.trajectories):
         assert table is not None
+        if orientation_only and table is demos.scenes:
+            out.append(table)
+            continue
         keys = table["demo_id"].astype(str)
         q_rot, centre = turn.loc[list(keys)].to_numpy(), pivot.loc[list(keys)].to_numpy()
         known = table["has_orientation"].to_numpy(bool) if "has_orientation" in table else None
@@ -201,7 +208,9 @@ def in_object_heading(demos: DemoSet, individual: str, up_axis: str) -> DemoSet:
         if known is not None:  # unknown orientations stay identity
             quats[~known] = table[QUAT].to_numpy()[~known]
         moved = table.copy()
-        moved[XYZ], moved[QUAT] = points, quats
+        moved[QUAT] = quats
+        if not orientation_only:
+            moved[XYZ] = points
         out.append(moved)
     return replace(demos, scenes=out[0], trajectories=out[1])
 
@@ -251,6 +260,7 @@ def main() -> None:
         "jitter.scale": 0.0,  # ridge_jittered's scale; 0: augment_demos alone
         "shift.mm": 0.0,  # shifted's sigma; 0: no translations
         "canonical.frame": None,  # in_object_heading's object; None: the world frame
+        "canonical.orientation_frame": None,  # the same for the gripper's orientation only
     }
     for item in args.overrides:
         key, _, value = item.partition("=")
@@ -287,6 +297,9 @@ def main() -> None:
         if special["canonical.frame"] is not None:
             frame = str(special["canonical.frame"])
             train, val = (in_object_heading(d, frame, up) for d in (train, val))
+        if special["canonical.orientation_frame"] is not None:
+            frame = str(special["canonical.orientation_frame"])
+            train, val = (in_object_heading(d, frame, up, True) for d in (train, val))
         started = time.perf_counter()
         predictions, members = [], []
         for member in range(n_members):  # members differ only in their training seed

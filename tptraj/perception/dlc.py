@@ -33,6 +33,8 @@ HEADER_VARIANTS: tuple[tuple[str, ...], ...] = (
 )
 SINGLE_ANIMAL = "single"  # individual name given to single-animal files' bodyparts
 BOUNDS_MARGIN_PX = 5.0
+# fewer detections than this say nothing about the video's size
+EXTENT_MIN_POINTS = 50
 
 
 class DlcFormatError(ValueError):
@@ -368,6 +370,32 @@ def check_stereo_pair(
         return DlcTable(t.path, common, list(left.keys), xy, lik, t.normalised)
 
     return take(left, None), take(right, order), one_view
+
+
+def check_image_extent(left: DlcTable, right: DlcTable, image_size: tuple[int, int]) -> None:
+    """formats.md §3: the image size must agree with the DLC coordinate range. Coordinates past
+    the image are refused while reading; this is the other direction: when every detection of
+    both views lies in the image's top-left quarter (x ≤ w/2 and y ≤ h/2), DLC most likely ran
+    on a video downscaled by 2 or more from the calibrated one, and triangulating its pixels
+    with the calibration's K would place every point wrong."""
+    w, h = image_size
+    spans = []
+    for table in (left, right):
+        xy = table.xy.reshape(-1, 2)
+        xy = xy[np.isfinite(xy).all(axis=1)]
+        if len(xy) < EXTENT_MIN_POINTS:
+            return
+        spans.append((len(xy), float(xy[:, 0].max()), float(xy[:, 1].max())))
+    if all(x <= w / 2 and y <= h / 2 for _, x, y in spans):
+        found = ", ".join(
+            f"{side} {n} detections up to ({x:.1f}, {y:.1f}) px"
+            for side, (n, x, y) in zip(("left", "right"), spans, strict=True)
+        )
+        raise DlcFormatError(
+            f"{left.path} / {right.path}: every detection lies within the top-left quarter of "
+            f"the calibrated {w}×{h} image ({found}): expected coordinates across the image; "
+            "was DLC run on a downscaled video? (calibration image_width/height)"
+        )
 
 
 def pool_individuals(table: DlcTable, pools: dict[str, list[str]]) -> DlcTable:

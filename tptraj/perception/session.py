@@ -29,6 +29,7 @@ from tptraj.perception.calibration import (
 from tptraj.perception.dlc import (
     DlcFormatError,
     DlcTable,
+    check_image_extent,
     check_stereo_pair,
     find_dlc_file,
     pool_individuals,
@@ -167,6 +168,7 @@ def read_stereo_pair(
     left = read_dlc_csv(find_dlc_file(d, "left", params.dlc_output), params.pcutoff, size)
     right = read_dlc_csv(find_dlc_file(d, "right", params.dlc_output), params.pcutoff, size)
     left, right, dropped = check_stereo_pair(left, right, params.allow_truncate)
+    check_image_extent(left, right, size)
     if templates is None:
         templates = read_templates(Path(raw) / "session" / "templates.json")
     pools = individual_pools(left.path, left.keys, demo, templates)
