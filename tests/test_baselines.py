@@ -256,7 +256,7 @@ def test_ridge_is_exact_on_linear_scenes(lab) -> None:
     )
     # push is linear in the puck position: only the 1 mm noise remains
     assert ade_mm(model, test.task("push"), world) < 2.5
-    assert model.tasks_["push"].lam < 1e3
+    assert model.tasks_["push"].pose.lam < 1e3
 
 
 def test_frame_mean_picks_the_frame_the_motion_lives_in() -> None:

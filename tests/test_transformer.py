@@ -5,6 +5,8 @@ The tiny synthetic tasks below also serve test_train_stage.py and the benchmark'
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -615,8 +617,32 @@ def test_rotation_matrix_tokens_do_not_see_the_quaternion_sign(tmp_path) -> None
     )
 
 
-def test_a_vocabulary_saved_before_the_rotation_option_loads_as_quaternions() -> None:
+def test_a_vocabulary_saved_with_the_earlier_rotation_flags_loads_as_it_was_trained() -> None:
     vocab = Vocabulary.from_data(["cup"], ["pick"], 10, 12.5)
     saved = vocab.to_json()
-    del saved["rotation_matrix"]
-    assert Vocabulary.from_json(saved) == vocab and not vocab.rotation_matrix
+    assert saved.pop("object_rotation") == "quaternion"
+    # before the option (no key), then with its two flags
+    for flags, expected in (
+        ({}, "quaternion"),
+        ({"rotation_matrix": True, "positive_w": False}, "matrix"),
+        ({"rotation_matrix": False, "positive_w": True}, "quaternion_positive_w"),
+    ):
+        loaded = Vocabulary.from_json({**saved, **flags})
+        assert loaded == replace(vocab, object_rotation=expected)
+        assert loaded.rotation_matrix == (expected == "matrix")
+    with pytest.raises(ValueError, match=r"object_rotation: expected one of .*got 'euler'"):
+        Vocabulary.from_json({**saved, "object_rotation": "euler"})
+
+
+def test_positive_w_tokens_give_q_and_minus_q_one_token() -> None:
+    train, val = normalised_sets(3, 2)
+    vocab = replace(vocabulary_of(train), object_rotation="quaternion_positive_w")
+    flipped = val.scenes.copy()
+    flipped[["qx", "qy", "qz", "qw"]] *= -1.0  # the same rotations
+    a, b = encode(val, vocab), encode(DemoSet(val.index, flipped, None, val.stats), vocab)
+    assert torch.equal(a.objects, b.objects)
+    assert torch.all(a.objects[..., 6][a.object_mask] >= 0)  # qw
+    plain = vocabulary_of(train)
+    assert vocab.token_width == plain.token_width  # the quaternion slot, no extra columns
+    as_recorded = encode(DemoSet(val.index, flipped, None, val.stats), plain).objects
+    assert not torch.equal(encode(val, plain).objects, as_recorded)

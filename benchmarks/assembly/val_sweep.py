@@ -12,8 +12,10 @@ does: those types' orientations become unknown), or `import.drop_objects=[action
 gripper's step-0 pose, known before the robot moves, as one more scene object), or
 `jitter.scale=0.5` (`ridge_jittered`: each copy's scene is first jittered as the data's scenes
 vary and its path moved by the ridge's answer, then rotated), or `shift.mm=30` (`shifted`: each
-rotated copy also moved by a horizontal offset ~ N(0, 30² mm²)); values are YAML. Run from the
-project root after `dvc repro benchmarks/assembly/dvc.yaml` (it reads each seed's
+rotated copy also moved by a horizontal offset ~ N(0, 30² mm²)), or `canonical.frame=jig1`
+(`in_object_heading`: every demo turned by minus that object's heading) or
+`canonical.orientation_frame=jig1` (only the gripper's quaternions turned so); values are
+YAML. Run from the project root after `dvc repro benchmarks/assembly/dvc.yaml` (it reads each seed's
 runs/<seed>/data/normalised and re-augments the train split itself). It trains
 on the train split, scores the validation demos only (the test demos are never read), prints
 one JSON line per seed and appends a summary line to --log.
@@ -121,7 +123,7 @@ def ridge_jittered(
         features = object_features(sub, state.objects)  # (N, 3·objects)
         deviations = features - features.mean(axis=0)
         dim = 7 if state.has_orientation else 3
-        w = state.weights.reshape(features.shape[1], state.n_steps, dim)[..., :3]  # (P, T, 3)
+        w = state.pose.weights.reshape(features.shape[1], state.n_steps, dim)[..., :3]  # (P,T,3)
         for row in sub.index.to_dict("records"):
             demo_id = str(row["demo_id"])
             for k in range(aug.copies):

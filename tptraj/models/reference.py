@@ -139,10 +139,7 @@ class RidgeState:
     has_orientation: bool
     n_steps: int
     rate_hz: float
-    lam: float
-    x_mean: FloatArray  # (P,)
-    y_mean: FloatArray  # (T·D,)
-    weights: FloatArray  # (P, T·D)
+    pose: LinearMap  # object positions (P,) -> the T steps' poses (T·D,), D = 7 or 3
     info: dict[str, Any]
     # the quaternion's own regression on object poses, (T·4,) outputs; None: the pose's above
     orientation: LinearMap | None = None
@@ -293,7 +290,7 @@ class RidgeBaseline(TrajectoryModel):
                 lam_best = min(cfg.lambdas, key=lambda v: scores[repr(v)])
             else:
                 lam_best = cfg.default_lambda
-            xm, ym, w = ridge_fit(object_features(sub, objects), y, lam_best)
+            pose = LinearMap(lam_best, *ridge_fit(object_features(sub, objects), y, lam_best))
             orientation = None
             if has_ori and cfg.orientation_features == "poses":
                 judge = None
@@ -313,10 +310,7 @@ class RidgeBaseline(TrajectoryModel):
                 has_ori,
                 steps,
                 rate_hz(sub),
-                lam_best,
-                xm,
-                ym,
-                w,
+                pose,
                 {"val_ade": scores, **info},
                 orientation,
             )
@@ -325,9 +319,7 @@ class RidgeBaseline(TrajectoryModel):
     def _predict_task(self, state: RidgeState, request: DemoSet) -> FloatArray:
         x = object_features(request, state.objects)
         dim = 7 if state.has_orientation else 3
-        mean = ((x - state.x_mean) @ state.weights + state.y_mean).reshape(
-            len(request), state.n_steps, dim
-        )
+        mean = state.pose(x).reshape(len(request), state.n_steps, dim)
         if state.orientation is not None:
             q = state.orientation(object_pose_features(request, state.objects))
             mean[..., 3:] = q.reshape(len(request), state.n_steps, 4)
@@ -345,12 +337,16 @@ class RidgeBaseline(TrajectoryModel):
                 "has_orientation": s.has_orientation,
                 "n_steps": s.n_steps,
                 "rate_hz": s.rate_hz,
-                "lam": s.lam,
+                "lam": s.pose.lam,
                 "orientation_lam": None if s.orientation is None else s.orientation.lam,
                 "info": s.info,
             }
             arrays.update(
-                {f"t{i}_x_mean": s.x_mean, f"t{i}_y_mean": s.y_mean, f"t{i}_weights": s.weights}
+                {
+                    f"t{i}_x_mean": s.pose.x_mean,
+                    f"t{i}_y_mean": s.pose.y_mean,
+                    f"t{i}_weights": s.pose.weights,
+                }
             )
             if s.orientation is not None:
                 arrays.update(
@@ -382,10 +378,12 @@ class RidgeBaseline(TrajectoryModel):
                 bool(m["has_orientation"]),
                 int(m["n_steps"]),
                 float(m["rate_hz"]),
-                float(m["lam"]),
-                arrays[f"t{k}_x_mean"],
-                arrays[f"t{k}_y_mean"],
-                arrays[f"t{k}_weights"],
+                LinearMap(
+                    float(m["lam"]),
+                    arrays[f"t{k}_x_mean"],
+                    arrays[f"t{k}_y_mean"],
+                    arrays[f"t{k}_weights"],
+                ),
                 dict(m["info"]),
                 orientation,
             )

@@ -6,7 +6,8 @@ Token layout (thesis eq. 3.5), width 7 + n_types + n_tasks:
     [x, y, z, qx, qy, qz, qw | one-hot object type (gripper included) | one-hot task]
 
 With `object_rotation: matrix` the quaternion slot stays zero and 9 columns for the object's
-rotation matrix follow the task's (`Vocabulary.rotation_matrix`).
+rotation matrix follow the task's; with `quaternion_positive_w` the slot holds the sign of q
+with qw ≥ 0 (`Vocabulary.object_rotation`).
 
 Object tokens carry the object's initial pose (normalised positions). Decoder tokens are
 the same layout with the gripper's type and a zero pose, one per time step. An object whose
@@ -18,9 +19,13 @@ cannot be confused with a real rotation (unit quaternions never vanish).
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import Any, get_args
 
 from schemas.params.transformer import TransformerParams
+
+OBJECT_ROTATIONS: tuple[str, ...] = get_args(
+    TransformerParams.model_fields["object_rotation"].annotation
+)
 
 GRIPPER = "<gripper>"
 POSE_WIDTH = 7
@@ -37,13 +42,19 @@ class Vocabulary:
     rate_hz: float  # the recording rate, for the `t` column of predictions
     # each task's most common training length: what a prediction without `n_steps` gets
     task_steps: tuple[int, ...] = ()
-    # True: object orientations enter as their rotation matrix R (row-major, 9 columns after
-    # the task's), the quaternion slot left zero; q and −q, and rotations near 180°, then
-    # give nearby tokens (a quaternion token jumps there)
-    rotation_matrix: bool = False
-    # True: a quaternion token holds the sign with qw ≥ 0, so q and −q (one rotation) give one
-    # token; it still jumps for rotations near 180° (qw ≈ 0), where the matrix does not
-    positive_w: bool = False
+    # how object orientations enter the tokens (TransformerParams.object_rotation):
+    # "quaternion" as recorded; "quaternion_positive_w" the sign with qw ≥ 0, so q and −q (one
+    # rotation) give one token, which still jumps for rotations near 180° (qw ≈ 0); "matrix"
+    # the rotation matrix R (row-major, 9 columns after the task's), the quaternion slot left
+    # zero, continuous everywhere
+    object_rotation: str = "quaternion"
+
+    def __post_init__(self) -> None:
+        if self.object_rotation not in OBJECT_ROTATIONS:
+            raise ValueError(
+                f"Vocabulary.object_rotation: expected one of {list(OBJECT_ROTATIONS)}, "
+                f"got {self.object_rotation!r}"
+            )
 
     @classmethod
     def from_data(
@@ -53,8 +64,7 @@ class Vocabulary:
         max_steps: int,
         rate_hz: float,
         task_steps: dict[str, int] | None = None,
-        rotation_matrix: bool = False,
-        positive_w: bool = False,
+        object_rotation: str = "quaternion",
     ) -> Vocabulary:
         if GRIPPER in object_types:
             raise ValueError(f"scenes.object_type: {GRIPPER!r} is reserved for the gripper token")
@@ -66,9 +76,12 @@ class Vocabulary:
             max_steps=max_steps,
             rate_hz=rate_hz,
             task_steps=steps,
-            rotation_matrix=rotation_matrix,
-            positive_w=positive_w,
+            object_rotation=object_rotation,
         )
+
+    @property
+    def rotation_matrix(self) -> bool:
+        return self.object_rotation == "matrix"
 
     @property
     def token_width(self) -> int:
@@ -109,8 +122,7 @@ class Vocabulary:
             "max_steps": self.max_steps,
             "rate_hz": self.rate_hz,
             "task_steps": list(self.task_steps),
-            "rotation_matrix": self.rotation_matrix,
-            "positive_w": self.positive_w,
+            "object_rotation": self.object_rotation,
         }
 
     @classmethod
@@ -121,9 +133,15 @@ class Vocabulary:
             max_steps=int(data["max_steps"]),
             rate_hz=float(data["rate_hz"]),
             task_steps=tuple(int(n) for n in data.get("task_steps", ())),
-            rotation_matrix=bool(data.get("rotation_matrix", False)),
-            positive_w=bool(data.get("positive_w", False)),
+            object_rotation=str(data.get("object_rotation", _saved_rotation(data))),
         )
+
+
+def _saved_rotation(data: dict[str, Any]) -> str:
+    """object_rotation of a vocabulary saved with the earlier flags (absent: quaternions)."""
+    if data.get("rotation_matrix", False):
+        return "matrix"
+    return "quaternion_positive_w" if data.get("positive_w", False) else "quaternion"
 
 
 @dataclass(frozen=True)

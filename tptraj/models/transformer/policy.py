@@ -82,9 +82,7 @@ class Batch:
         )
 
 
-def vocabulary_of(
-    train: DemoSet, rotation_matrix: bool = False, positive_w: bool = False
-) -> Vocabulary:
+def vocabulary_of(train: DemoSet, object_rotation: str = "quaternion") -> Vocabulary:
     assert train.trajectories is not None
     t = train.trajectories.sort_values(["demo_id", "step"])
     dt = np.diff(t["t"].to_numpy(np.float64))
@@ -97,8 +95,7 @@ def vocabulary_of(
         int(train.index["n_steps"].max()),
         rate,
         {str(task): int(n) for task, n in steps.items()},
-        rotation_matrix,
-        positive_w,
+        object_rotation,
     )
 
 
@@ -127,7 +124,8 @@ def object_tokens(
         tokens[demo_o, slot_o, vocab.first_rotation_column :] = rot.reshape(-1, 9)
     else:
         q = poses[demo_o, slot_o, 3:7]  # (n, 4)
-        tokens[demo_o, slot_o, 3:7] = quat_positive_w(q) if vocab.positive_w else q
+        positive_w = vocab.object_rotation == "quaternion_positive_w"
+        tokens[demo_o, slot_o, 3:7] = quat_positive_w(q) if positive_w else q
     tokens[demo, slot, type_cols[demo, slot]] = 1.0
     tokens[demo, slot, task_cols[demo]] = 1.0
     return tokens
@@ -415,9 +413,7 @@ class TPTransformer(TrajectoryModel):
 
     def _fit(self, train: DemoSet, val: DemoSet | None, rng: np.random.Generator) -> None:
         p, ctx = self.config, self.fit_context
-        vocab = vocabulary_of(
-            train, p.object_rotation == "matrix", p.object_rotation == "quaternion_positive_w"
-        )
+        vocab = vocabulary_of(train, p.object_rotation)
         cfg = NetworkConfig.from_params(p, vocab)
         data = encode(train, vocab)
         val_data = encode(val, vocab) if val is not None and len(val) else None
