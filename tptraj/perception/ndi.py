@@ -132,6 +132,18 @@ def _float(path: str, row: int, col: str, cell: str) -> float:
         ) from None
 
 
+def _pick_tool(path: str, row: int, labels: list[str], tool: str | None, what: str) -> int:
+    """Index of the one label containing `tool`; with one tool and no `tool`, that one."""
+    if tool is None and len(labels) == 1:
+        return 0
+    hits = [b for b, label in enumerate(labels) if tool is not None and tool in label]
+    if len(hits) != 1:
+        raise NdiFormatError(
+            f"{path}: row {row}: expected exactly one {what} contains {tool!r}, got {labels}"
+        )
+    return hits[0]
+
+
 def _tool_count(path: str, row: int, cell: str, expected: int, col: str) -> int:
     try:
         count = int(cell)
@@ -201,16 +213,8 @@ def read_ndi_track_csv(path: str | Path, tool: str | None = None) -> ToolTrack:
         blocks.append((s, cols))
     data = [(i + 1, r) for i, r in enumerate(rows[1:], start=1) if any(c.strip() for c in r)]
     labels = [[r[s].strip() if s < len(r) else "" for s, _ in blocks] for _, r in data[:1]]
-    pick = 0
-    if tool is not None or len(blocks) > 1:
-        first = labels[0] if labels else [header[s] for s, _ in blocks]
-        hits = [b for b, label in enumerate(first) if tool is not None and tool in label]
-        if len(hits) != 1:
-            raise NdiFormatError(
-                f"{p}: row 2: expected exactly one tool block whose port label "
-                f"contains {tool!r}, got labels {first}"
-            )
-        pick = hits[0]
+    first = labels[0] if labels else [header[s] for s, _ in blocks]
+    pick = _pick_tool(p, 2, first, tool, "tool block whose port label")
     s, cols = blocks[pick]
     n = len(data)
     line = np.array([r for r, _ in data], dtype=np.int64)
@@ -303,14 +307,7 @@ def read_ndi_capi_csv(path: str | Path, tool: str | None = None) -> ToolTrack:
             )
         if i == 0:
             labels = [blk[at["ToolInfo"]] for blk in blocks]
-            if tool is not None or count > 1:
-                hits = [b for b, lab in enumerate(labels) if tool is not None and tool in lab]
-                if len(hits) != 1:
-                    raise NdiFormatError(
-                        f"{p}: row {r}: expected exactly one tool whose ToolInfo contains "
-                        f"{tool!r}, got {labels}"
-                    )
-                pick = hits[0]
+            pick = _pick_tool(p, r, labels, tool, "tool whose ToolInfo")
             label = labels[pick]
         block = blocks[pick]
         state = block[at["TransformStatus"]]
