@@ -739,6 +739,24 @@ def test_capi_csv_walks_each_row_by_its_own_marker_counts(tmp_path: Path) -> Non
             read_ndi_capi_csv(path, ambiguous)
 
 
+def test_capi_csv_of_the_older_sample_reads_a_missing_transform_without_its_face(
+    tmp_path: Path,
+) -> None:
+    """Older CAPI samples write a missing transform as `frame,Port:h,Missing,,,,,,,,`: no Face#,
+    one field fewer than the header's."""
+    text = writers.ndi_capi_csv(_recording())
+    older = "\n".join(
+        line.replace(",Port:1,1,Missing,", ",Port:1,Missing,") for line in text.splitlines()
+    )
+    assert older.count(",Port:1,Missing,") == 2  # rows 2 and 5 of the recording
+    path, new = tmp_path / "older.csv", tmp_path / "new.csv"
+    path.write_text(older + "\n")
+    new.write_text(text)
+    a, b = read_ndi_capi_csv(path, "gripper"), read_ndi_capi_csv(new, "gripper")
+    assert a.valid.tolist() == b.valid.tolist() and not a.valid[[2, 5]].any()
+    assert np.array_equal(a.p, b.p, equal_nan=True) and np.array_equal(a.frame, b.frame)
+
+
 CAPI_REJECTS = [
     ("no_capi_header", _set(1, 1, "Tools"), r"row 1 column 1: expected '#Tools'"),
     (
@@ -759,7 +777,7 @@ CAPI_REJECTS = [
     (
         "marker_count_not_an_integer",
         _set(2, 15, "four"),
-        r"row 2 column 15: expected tool 1's #Markers \(an integer\) after its 14 fields",
+        r"row 2 column 15: expected tool 1's #Markers \(an integer\) after its 13 fields",
     ),
     (
         "row_shorter_than_its_markers",

@@ -258,7 +258,8 @@ def read_ndi_capi_csv(path: str | Path, tool: str | None = None) -> ToolTrack:
     fields are located by name within the first tool block of the header. `tool` picks the tool
     whose ToolInfo (`<tool id> s/n:<serial>`) contains it (required when there are several).
     Only `Enabled` transforms are poses, as only `OK` is in a Track CSV; timestamps come from
-    `timespec_s` + `timespec_ns` columns where a recorder added them, else NaN."""
+    `timespec_s` + `timespec_ns` columns where a recorder added them, else NaN. Older samples
+    write a missing transform without its Face# (`…,Port:1,Missing,,,,,,,,`), which is read too."""
     p = str(path)
     with open(path, encoding="utf-8-sig", newline="") as handle:
         rows = [r for r in csv.reader(handle)]
@@ -291,15 +292,21 @@ def read_ndi_capi_csv(path: str | Path, tool: str | None = None) -> ToolTrack:
         count = _tool_count(p, r, cells[0], len(starts), "#Tools")
         blocks, column = [], 1
         for b in range(count):
-            block = [c.strip() for c in cells[column : column + len(fields)]]
+            width = len(fields)
+            block = [c.strip() for c in cells[column : column + width]]
+            if "Face#" in at and len(block) == width and block[at["Face#"]] == "Missing":
+                # older samples write a missing transform without its Face#: one field fewer
+                width -= 1
+                face = at["Face#"]
+                block = [*block[:face], "", *block[face:width]]
             markers = block[at["#Markers"]] if len(block) == len(fields) else ""
             if not markers.isdigit():
                 raise NdiFormatError(
-                    f"{p}: row {r} column {column + at['#Markers'] + 1}: expected tool {b + 1}'s "
-                    f"#Markers (an integer) after its {len(fields)} fields, got {markers!r}"
+                    f"{p}: row {r} column {column + width}: expected tool {b + 1}'s "
+                    f"#Markers (an integer) after its {width - 1} fields, got {markers!r}"
                 )
             blocks.append(block)
-            column += len(fields) + 4 * int(markers)
+            column += width + 4 * int(markers)
         if column > len(cells) or any(c.strip() for c in cells[column:]):
             raise NdiFormatError(
                 f"{p}: row {r}: {len(cells)} columns, expected {column} from its tool count and "
