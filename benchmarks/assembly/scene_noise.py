@@ -58,8 +58,9 @@ demos' own per-step mean (an oracle: no scene-blind predictor does much better).
 
 So a per-step linear model that reads the objects' orientations (the bolt's, in action_1) does
 reach the 0.026 bar open-loop at K = 15 (0.0263 rounds to it), with λ chosen on validation. The
-benchmark's `ridge` / `ridge_select` (0.031 / 0.032) regress on positions only, and our
-TP-Transformer's 0.046 is worse than the scene-blind mean: its yaw errors are 1.5-2x the mean's
+benchmark's `ridge` / `ridge_select` regressed on positions only (0.031 / 0.032); since they
+regress the quaternion on the objects' poses (`orientation_features: poses`) they score 0.022.
+Our TP-Transformer's 0.046 is worse than the scene-blind mean: its yaw errors are 1.5-2x the mean's
 (error_anatomy-style split of the committed test predictions: 3.8° / 9.2° / 2.5° of yaw against
 the mean's 2.2° / 7.6° / 1.2°; tilt is < 1° for every model). The bar is a modelling problem,
 not a data floor.

@@ -132,6 +132,20 @@ class LinearMap:
     def __call__(self, x: FloatArray) -> FloatArray:
         return (x - self.x_mean) @ self.weights + self.y_mean  # (N, P) -> (N, Q)
 
+    def arrays(self, prefix: str) -> dict[str, FloatArray]:
+        """The map's arrays under `prefix` (its λ goes to the JSON meta)."""
+        return {
+            f"{prefix}x_mean": self.x_mean,
+            f"{prefix}y_mean": self.y_mean,
+            f"{prefix}weights": self.weights,
+        }
+
+    @classmethod
+    def from_arrays(cls, lam: float, arrays: dict[str, FloatArray], prefix: str) -> LinearMap:
+        return cls(
+            lam, arrays[f"{prefix}x_mean"], arrays[f"{prefix}y_mean"], arrays[f"{prefix}weights"]
+        )
+
 
 @dataclass
 class RidgeState:
@@ -341,21 +355,9 @@ class RidgeBaseline(TrajectoryModel):
                 "orientation_lam": None if s.orientation is None else s.orientation.lam,
                 "info": s.info,
             }
-            arrays.update(
-                {
-                    f"t{i}_x_mean": s.pose.x_mean,
-                    f"t{i}_y_mean": s.pose.y_mean,
-                    f"t{i}_weights": s.pose.weights,
-                }
-            )
+            arrays.update(s.pose.arrays(f"t{i}_"))
             if s.orientation is not None:
-                arrays.update(
-                    {
-                        f"t{i}_q_x_mean": s.orientation.x_mean,
-                        f"t{i}_q_y_mean": s.orientation.y_mean,
-                        f"t{i}_q_weights": s.orientation.weights,
-                    }
-                )
+                arrays.update(s.orientation.arrays(f"t{i}_q_"))
         io.write_json({"tasks": meta}, directory / "state.json")
         save_arrays(directory / "state.npz", arrays)
 
@@ -367,23 +369,13 @@ class RidgeBaseline(TrajectoryModel):
             k = m["key"]
             orientation = None
             if m.get("orientation_lam") is not None:
-                orientation = LinearMap(
-                    float(m["orientation_lam"]),
-                    arrays[f"t{k}_q_x_mean"],
-                    arrays[f"t{k}_q_y_mean"],
-                    arrays[f"t{k}_q_weights"],
-                )
+                orientation = LinearMap.from_arrays(float(m["orientation_lam"]), arrays, f"t{k}_q_")
             self.tasks_[task] = RidgeState(
                 list(m["objects"]),
                 bool(m["has_orientation"]),
                 int(m["n_steps"]),
                 float(m["rate_hz"]),
-                LinearMap(
-                    float(m["lam"]),
-                    arrays[f"t{k}_x_mean"],
-                    arrays[f"t{k}_y_mean"],
-                    arrays[f"t{k}_weights"],
-                ),
+                LinearMap.from_arrays(float(m["lam"]), arrays, f"t{k}_"),
                 dict(m["info"]),
                 orientation,
             )
