@@ -646,3 +646,62 @@ def test_positive_w_tokens_give_q_and_minus_q_one_token() -> None:
     assert vocab.token_width == plain.token_width  # the quaternion slot, no extra columns
     as_recorded = encode(DemoSet(val.index, flipped, None, val.stats), plain).objects
     assert not torch.equal(encode(val, plain).objects, as_recorded)
+
+
+def test_hull_projection_predicts_inside_the_recorded_demos_hull(tmp_path) -> None:
+    train, val = normalised_sets(4, 2)
+    assert train.trajectories is not None
+    # an augmented copy far from its demo: the hull is spanned by the recorded demos only
+    first = train.index.iloc[0]
+    copy_id = f"{first['demo_id']}~aug0"
+    index = pd.concat(
+        [train.index, train.index.iloc[[0]].assign(demo_id=copy_id, source="augment")],
+        ignore_index=True,
+    )
+    moved = train.trajectories[train.trajectories["demo_id"] == first["demo_id"]].copy()
+    moved["demo_id"], moved["x"] = copy_id, moved["x"] + 5.0
+    shown = train.scenes[train.scenes["demo_id"] == first["demo_id"]].assign(demo_id=copy_id)
+    augmented = replace(
+        train,
+        index=index,
+        scenes=pd.concat([train.scenes, shown], ignore_index=True),
+        trajectories=pd.concat([train.trajectories, moved], ignore_index=True),
+    )
+    hull = {"position_residual": 0.0, "orientation_residual": 0.0}
+    run = tmp_path / "run"
+    plain = tiny_model().fit(augmented, val, np.random.default_rng(5), FitContext(run_dir=run))
+    model = tiny_model(hull_projection=hull)
+    epochs: list[int] = []
+    model.fit(
+        augmented,
+        val,
+        np.random.default_rng(5),
+        FitContext(run_dir=run, on_epoch_end=epochs.append),
+    )
+    assert epochs == []  # the projection changes inference only: the finished run is reused
+    w_plain, w_hull = weights(plain), weights(model)
+    assert all(torch.equal(w_plain[k], w_hull[k]) for k in w_plain)
+    request = val.without_trajectories()
+    pred = model.predict(request).merge(val.index[["demo_id", "task"]], on="demo_id")
+    raw = plain.predict(request)
+    rows = train.trajectories.merge(train.index[["demo_id", "task"]], on="demo_id")
+    for task, got in pred.groupby("task"):
+        demos = rows[rows["task"] == task].sort_values(["demo_id", "step"])
+        span = np.stack(
+            [g[["x", "y", "z"]].to_numpy().ravel() for _, g in demos.groupby("demo_id")]
+        )
+        centre = span.mean(0)
+        for _, one in got.groupby("demo_id"):
+            offset = one.sort_values("step")[["x", "y", "z"]].to_numpy().ravel() - centre
+            weights_ = np.linalg.lstsq((span - centre).T, offset, rcond=None)[0]
+            assert np.abs((span - centre).T @ weights_ - offset).max() < 1e-5
+    assert np.abs(pred[["x", "y", "z"]].to_numpy() - raw[["x", "y", "z"]].to_numpy()).max() > 1e-3
+    np.testing.assert_allclose(np.linalg.norm(pred[["qx", "qy", "qz", "qw"]], axis=1), 1.0)
+    model.save(tmp_path / "m")
+    loaded = TPTransformer.load(tmp_path / "m")
+    pd.testing.assert_frame_equal(model.predict(request), loaded.predict(request), check_exact=True)
+    (tmp_path / "m" / "weights.safetensors").unlink()
+    plain.save(tmp_path / "plain")
+    (tmp_path / "plain" / "weights.safetensors").rename(tmp_path / "m" / "weights.safetensors")
+    with pytest.raises(ValueError, match="the config has hull_projection, expected the arrays"):
+        TPTransformer.load(tmp_path / "m")

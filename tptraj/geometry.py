@@ -108,6 +108,15 @@ def quat_positive_w(q: ArrayLike) -> FloatArray:
     return np.where(q[..., 3:] < 0, -q, q)
 
 
+def quat_hemisphere_of(q: ArrayLike, reference: ArrayLike) -> FloatArray:
+    """Quaternions q (..., 4) flipped where q · reference < 0 (reference broadcasts against
+    q): per element, for sets that are close to the reference (demos at one phase, their
+    mean), so that averaging or differencing them does not mix q with −q."""
+    q = np.asarray(q, dtype=np.float64)
+    dots = np.sum(q * np.asarray(reference, dtype=np.float64), axis=-1, keepdims=True)
+    return np.where(dots < 0, -q, q)
+
+
 def quat_continuous(q: ArrayLike) -> FloatArray:
     """Flip signs along a sequence so consecutive quaternions have q_t · q_{t-1} ≥ 0.
 

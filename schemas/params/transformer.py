@@ -70,6 +70,17 @@ PRESETS: dict[str, dict[str, Any]] = {
 _D = PRESETS["default"]  # field defaults = the default preset (the validator fills presets)
 
 
+class HullProjection(ParamsSection):
+    """`hull_projection` of a TP-Transformer: each prediction is moved toward the affine hull
+    of its task's recorded training trajectories (tptraj/models/hull.py), keeping `residual`
+    times its part outside the hull (1: unchanged, 0: the nearest hull point). For
+    phase-aligned demos whose new scenes are laid out like the recorded ones; it changes
+    inference only (the network, its training and its checkpoints are the same)."""
+
+    position_residual: float = Field(default=0.0, ge=0, le=1)
+    orientation_residual: float = Field(default=0.0, ge=0, le=1)
+
+
 class TransformerParams(ParamsSection):
     """Architecture (thesis §3.4) and training loop of one TP-Transformer."""
 
@@ -99,6 +110,8 @@ class TransformerParams(ParamsSection):
     # renormalised) and starts at zero, so training starts from the mean baseline and the
     # network learns how the scene moves the trajectory away from it
     output: Literal["pose", "offset_from_mean"] = "pose"
+    # None: the network's prediction as it is
+    hull_projection: HullProjection | None = None
     # --- optimisation (Adam; AdamW when weight_decay > 0) ---
     # weight w of the quaternion term in the loss, sqrt(‖Δp‖² + w²‖Δq‖²) with Δp in normalised
     # units: 1 is thesis eq. 3.8; larger values stop positions (≈ 0.1 per 10 mm at a 100 mm

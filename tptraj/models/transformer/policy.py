@@ -31,6 +31,7 @@ from schemas.params.transformer import TransformerParams
 from tptraj import io
 from tptraj.data import POSE, DemoSet
 from tptraj.geometry import quat_mean_grouped, quat_normalise, quat_positive_w, quat_to_matrix
+from tptraj.models.hull import DemoHull, fit_hull, project_onto_hull
 from tptraj.models.protocol import TrajectoryModel, register
 from tptraj.models.transformer.configuration import (
     GRIPPER,
@@ -43,6 +44,8 @@ from tptraj.models.transformer.modeling import TPTransformerNet
 Precision = Literal["float32", "bfloat16"]
 MICRO_BATCH = 64  # demos per forward/backward pass in training
 PRIOR_KEY = "output_prior"  # the mean-pose prior's name in weights.safetensors
+# DemoHull's arrays in weights.safetensors (with hull_projection)
+HULL_KEYS = ("hull_mean", "hull_deviations", "hull_with_orientation")
 # demos per forward pass at inference: small enough that a layer's activations stay in cache
 # (measured on 2 cores, d_model 64, 150 steps: 32 → 2,400 traj/s, 512 → 1,660 in float32;
 # bfloat16 peaks at 128, 3,500 traj/s)
@@ -232,6 +235,27 @@ def mean_prior(data: Batch, vocab: Vocabulary) -> torch.Tensor:
     return torch.from_numpy(prior.astype(np.float32))
 
 
+def recorded_hull(train: DemoSet, data: Batch, vocab: Vocabulary) -> DemoHull:
+    """The hull of `train`'s recorded demos (not its augmented copies); `data` = encode(train)."""
+    assert data.targets is not None
+    source = dict(zip(train.index["demo_id"], train.index["source_demo"], strict=True))
+    recorded = np.array([source[d] == d for d in data.demo_ids])
+    task = (data.task_cols - vocab.first_task_column).numpy()
+    missing = sorted(set(range(len(vocab.tasks))) - set(task[recorded].tolist()))
+    if missing:
+        raise ValueError(
+            "hull_projection: expected recorded demos (index.source_demo == demo_id) of every "
+            f"task, got none of {[vocab.tasks[k] for k in missing]}"
+        )
+    return fit_hull(
+        data.targets.numpy()[recorded],
+        data.step_mask.numpy()[recorded],
+        data.orientation.numpy()[recorded],
+        task[recorded],
+        len(vocab.tasks),
+    )
+
+
 # --- loss and metrics --------------------------------------------------------------------
 
 
@@ -410,6 +434,7 @@ class TPTransformer(TrajectoryModel):
         # derived from net_ at inference (bfloat16 copy, first decoder blocks); reset on fit/load
         self._inference_cache: dict[Any, Any] = {}
         self.prior_: torch.Tensor | None = None  # (n_tasks, T_max, 7) for offset_from_mean
+        self.hull_: DemoHull | None = None  # with hull_projection
 
     def _fit(self, train: DemoSet, val: DemoSet | None, rng: np.random.Generator) -> None:
         p, ctx = self.config, self.fit_context
@@ -423,7 +448,8 @@ class TPTransformer(TrajectoryModel):
         assert data.targets is not None and self.stats_ is not None
         run_id = fingerprint(
             CODE_VERSION,
-            p.model_dump(mode="json"),
+            # the projection acts on the trained network's output: another one trains the same
+            p.model_dump(mode="json", exclude={"hull_projection"}),
             vocab.to_json(),
             seed,
             data.objects,
@@ -468,6 +494,7 @@ class TPTransformer(TrajectoryModel):
             net.load_state_dict(best)
         net.eval()
         self.net_, self.vocab_, self.history_ = net, vocab, state.history
+        self.hull_ = None if p.hull_projection is None else recorded_hull(train, data, vocab)
         self._inference_cache = {}
 
     def _train_loop(
@@ -691,7 +718,16 @@ class TPTransformer(TrajectoryModel):
                     prior = None if prior is None else prior.to(dtype)
                     pred = net.decode(stream, step_allowed, memory, allowed, int(length), prior)
                     out[idx.numpy(), :length] = pred.to(torch.float64).numpy()
+                out[group, :length] = self._projected(out[group, :length], int(task_col))
         return out
+
+    def _projected(self, poses: np.ndarray, task_col: int) -> np.ndarray:
+        """poses (B, L, 7) of one task, moved toward its hull (unchanged without one)."""
+        hull, how = self.hull_, self.config.hull_projection
+        if hull is None or how is None:
+            return poses
+        task = np.full(len(poses), task_col - self.vocab_.first_task_column)
+        return project_onto_hull(poses, task, hull, how.position_residual, how.orientation_residual)
 
     def _network(self, precision: Precision) -> TPTransformerNet:
         if precision == "float32":
@@ -734,6 +770,11 @@ class TPTransformer(TrajectoryModel):
         weights = {k: v.detach().contiguous() for k, v in self.net_.state_dict().items()}
         if self.prior_ is not None:  # not a network weight: stored beside them
             weights[PRIOR_KEY] = self.prior_.contiguous()
+        if self.hull_ is not None:
+            hull = (self.hull_.mean, self.hull_.deviations, self.hull_.with_orientation)
+            weights.update(
+                {k: torch.from_numpy(a.copy()) for k, a in zip(HULL_KEYS, hull, strict=True)}
+            )
         with io.atomic_path(directory / "weights.safetensors", ".safetensors") as tmp:
             save_file(weights, str(tmp))
         io.write_json(
@@ -753,6 +794,15 @@ class TPTransformer(TrajectoryModel):
         self.net_ = TPTransformerNet(NetworkConfig(**meta["network"]))
         weights = load_file(str(directory / "weights.safetensors"))
         self.prior_ = weights.pop(PRIOR_KEY, None)
+        hull = [weights.pop(k, None) for k in HULL_KEYS]
+        self.hull_ = None
+        if all(a is not None for a in hull):
+            self.hull_ = DemoHull(*(a.numpy() for a in hull if a is not None))
+        elif self.config.hull_projection is not None:
+            raise ValueError(
+                f"{directory / 'weights.safetensors'}: the config has hull_projection, expected "
+                f"the arrays {list(HULL_KEYS)} beside the weights, got none or some of them"
+            )
         self.net_.load_state_dict(weights)
         self.net_.eval()
         self.history_ = meta["history"]

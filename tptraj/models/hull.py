@@ -1,0 +1,155 @@
+"""The affine hull of each task's recorded demonstrations, and predictions projected onto it.
+
+On phase-aligned demonstrations (step t of every demo of a task is the same phase of the
+motion), K recorded trajectories of T steps span an affine subspace of R^(T×7) of dimension
+≤ K − 1: their mean plus combinations of their deviations from it. A per-step linear model
+of the scene (the ridge baselines) predicts inside that hull by construction; a network
+trained on rotated copies of the demos does not, and on scenes laid out like the recorded
+ones (a fixed jig, the world frame of the demos) the part of its prediction outside the hull
+is mostly error. `project_onto_hull` keeps the part inside and `residual` times the part
+outside (1: the prediction unchanged; 0: the hull point nearest to it), positions and
+quaternions apart, since their units differ.
+
+Only recorded demos span the hull (`index.source_demo == demo_id`): rotated copies would
+add the rotations back. A demo shorter than its task's longest holds its last pose, and a
+request longer than the hull holds the hull's last step, as the mean prior does. Quaternions
+are sign-aligned to the per-step mean before they are averaged or projected, and the
+projected ones renormalised.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from tptraj.geometry import quat_hemisphere_of, quat_mean_grouped, quat_normalise
+
+# singular values below this fraction of the largest, or of 1 (normalised poses are O(1)),
+# span no direction: round-off, e.g. one demo's deviation from its own mean
+RANK_TOLERANCE = 1e-9
+
+
+@dataclass(frozen=True)
+class DemoHull:
+    """Per task: the recorded demos' mean trajectory and their deviations from it.
+
+    mean (n_tasks, T, 7) normalised poses; deviations (n_tasks, N, T, 7), zero rows where a
+    task has fewer than N recorded demos (a zero row spans nothing); with_orientation
+    (n_tasks,) False where no recorded demo of the task has orientation (its quaternions are
+    left as predicted).
+    """
+
+    mean: np.ndarray
+    deviations: np.ndarray
+    with_orientation: np.ndarray
+
+    def __post_init__(self) -> None:
+        n_tasks, steps, _ = self.mean.shape
+        if self.deviations.shape[0] != n_tasks or self.deviations.shape[2:] != (steps, 7):
+            raise ValueError(
+                f"DemoHull.deviations: expected shape ({n_tasks}, N, {steps}, 7) to match mean "
+                f"{self.mean.shape}, got {self.deviations.shape}"
+            )
+        if self.with_orientation.shape != (n_tasks,):
+            raise ValueError(
+                f"DemoHull.with_orientation: expected shape ({n_tasks},), got "
+                f"{self.with_orientation.shape}"
+            )
+
+
+def fit_hull(
+    targets: np.ndarray,
+    step_mask: np.ndarray,
+    orientation: np.ndarray,
+    task: np.ndarray,
+    n_tasks: int,
+) -> DemoHull:
+    """The hull of each task's demos.
+
+    targets (N, T, 7) normalised poses, step_mask (N, T) the valid steps (a prefix of each
+    row), orientation (N,) whether a demo's quaternions are real, task (N,) in [0, n_tasks).
+    Every task needs at least one demo.
+    """
+    n, t_max, _ = targets.shape
+    counts = np.bincount(task, minlength=n_tasks)
+    if len(counts) != n_tasks or np.any(counts == 0):
+        raise ValueError(
+            f"fit_hull: expected ≥ 1 demo of each of {n_tasks} tasks, got counts {counts.tolist()}"
+        )
+    held = np.asarray(targets, np.float64).copy()
+    lengths = step_mask.sum(1)
+    for i in range(n):  # a demo shorter than the hull holds its last pose
+        held[i, lengths[i] :] = held[i, lengths[i] - 1]
+    task_steps = np.zeros(n_tasks, np.int64)
+    np.maximum.at(task_steps, task, lengths)
+    mean = np.zeros((n_tasks, t_max, 7))
+    mean[..., 6] = 1.0
+    deviations = np.zeros((n_tasks, int(counts.max()), t_max, 7))
+    with_orientation = np.zeros(n_tasks, bool)
+    for k in range(n_tasks):
+        rows = held[task == k]  # (N_k, T, 7)
+        mean[k, :, :3] = rows[..., :3].mean(0)
+        deviations[k, : len(rows), :, :3] = rows[..., :3] - mean[k, :, :3]
+        real_q = rows[orientation[task == k]]
+        if len(real_q):
+            with_orientation[k] = True
+            q = real_q[..., 3:].transpose(1, 0, 2).reshape(-1, 4)  # step-major groups
+            mean[k, :, 3:] = quat_mean_grouped(q, np.repeat(np.arange(t_max), len(real_q)), t_max)
+            aligned = quat_hemisphere_of(real_q[..., 3:], mean[k, :, 3:])
+            deviations[k, : len(real_q), :, 3:] = aligned - mean[k, :, 3:]
+        # steps past the task's longest demo hold its last step
+        mean[k, task_steps[k] :] = mean[k, task_steps[k] - 1]
+        deviations[k, :, task_steps[k] :] = deviations[k, :, task_steps[k] - 1 : task_steps[k]]
+    return DemoHull(mean, deviations, with_orientation)
+
+
+def _held(array: np.ndarray, length: int) -> np.ndarray:
+    """array (..., T, C) cut or extended (last step held) to (..., length, C)."""
+    if length <= array.shape[-2]:
+        return array[..., :length, :]
+    tail = np.repeat(array[..., -1:, :], length - array.shape[-2], axis=-2)
+    return np.concatenate([array, tail], axis=-2)
+
+
+def _project(points: np.ndarray, deviations: np.ndarray, residual: float) -> np.ndarray:
+    """points (B, D) relative to the hull's mean; deviations (N, D) spanning it. Returns the
+    part of each point inside the span plus `residual` times the part outside."""
+    _, singular, directions = np.linalg.svd(deviations, full_matrices=False)
+    keep = singular > RANK_TOLERANCE * max(float(singular[0]), 1.0)
+    basis = directions[keep]  # (rank, D) orthonormal rows
+    inside = points @ basis.T @ basis
+    return inside + residual * (points - inside)
+
+
+def project_onto_hull(
+    poses: np.ndarray,
+    task: np.ndarray,
+    hull: DemoHull,
+    position_residual: float,
+    orientation_residual: float,
+) -> np.ndarray:
+    """poses (B, L, 7) normalised predictions of tasks `task` (B,) projected onto their
+    task's hull (see the module docstring); returns (B, L, 7), unit quaternions."""
+    out = np.asarray(poses, np.float64).copy()
+    length = out.shape[1]
+    for k in np.unique(task):
+        rows = np.flatnonzero(task == k)
+        mean = _held(hull.mean[k], length)  # (L, 7)
+        deviations = _held(hull.deviations[k], length)  # (N, L, 7)
+        p = out[rows, :, :3] - mean[:, :3]
+        projected = _project(
+            p.reshape(len(rows), -1),
+            deviations[..., :3].reshape(len(deviations), -1),
+            position_residual,
+        )
+        out[rows, :, :3] = mean[:, :3] + projected.reshape(p.shape)
+        if hull.with_orientation[k]:
+            q = quat_hemisphere_of(out[rows, :, 3:], mean[:, 3:]) - mean[:, 3:]
+            projected = _project(
+                q.reshape(len(rows), -1),
+                deviations[..., 3:].reshape(len(deviations), -1),
+                orientation_residual,
+            )
+            out[rows, :, 3:] = quat_normalise(mean[:, 3:] + projected.reshape(q.shape))
+    return out
