@@ -102,12 +102,17 @@ models:
   # The TP-Transformer is a deep ensemble of two such networks with decoder_stride 2, for about
   # one stride-1 network's training: 12.78 / 12.91 mm (two pairs of training seeds) over seeds
   # 9871-9875 against 13.08 for the single stride-1 network (13.25 its mean over 3 training
-  # seeds); 3 and 4 stride-2 members 12.65 / 12.67 (EXPERIMENTS.md, footnotes 30-31)
+  # seeds); 3 and 4 stride-2 members 12.65 / 12.67 (EXPERIMENTS.md, footnotes 30-31).
+  # Each prediction is moved onto the affine hull of its sub-task's recorded train demos
+  # (tptraj/models/hull.py), keeping a quarter of its positions' part outside the hull and none
+  # of its quaternions': 12.37 mm / NDQ 0.033 against 12.78 / 0.044 over seeds 9871-9875,
+  # better on each (footnote 40); the test scenes share the recorded demos' frame (fixed jig)
   tp_transformer_ensemble:
     members: 2
     model: {preset: default, max_epochs: 40, batch_size: 32, warmup_epochs: 2, patience: 40,
             output: offset_from_mean, d_model: 128, d_ff: 512, attention_dropout: 0.0,
-            n_encoder_layers: 1, n_decoder_layers: 1, decoder_stride: 2}
+            n_encoder_layers: 1, n_decoder_layers: 1, decoder_stride: 2,
+            hull_projection: {position_residual: 0.25, orientation_residual: 0.0}}
   tpgmm: {up_axis: z}
   kmp: {up_axis: z}
   tppromp: {up_axis: z}
