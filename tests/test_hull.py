@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from tptraj.geometry import quat_about_axis, quat_normalise
-from tptraj.models.hull import DemoHull, fit_hull, project_onto_hull
+from tptraj.models.hull import DemoHull, fit_hull, hull_basis, project
 
 UP = np.array([0.0, 0.0, 1.0])
 
@@ -24,18 +24,24 @@ def one_task_hull(poses: np.ndarray) -> DemoHull:
     return fit_hull(poses, np.ones((n, steps), bool), np.ones(n, bool), np.zeros(n, np.int64), 1)
 
 
+def projected(
+    poses: np.ndarray, hull: DemoHull, task: int, position_residual: float, orientation: float
+) -> np.ndarray:
+    return project(poses, hull_basis(hull, task, poses.shape[1]), position_residual, orientation)
+
+
 def test_a_combination_of_the_demos_is_inside_and_left_alone() -> None:
     poses = demos(5, 20, np.random.default_rng(0))
     hull = one_task_hull(poses)
     w = np.array([0.5, -0.2, 0.3, 0.6, -0.2])  # affine: sums to 1
     point = np.einsum("n,nti->ti", w, poses[..., :3])
     pred = np.concatenate([point, poses[1, :, 3:]], axis=-1)[None]
-    out = project_onto_hull(pred, np.zeros(1, np.int64), hull, 0.0, 0.0)
+    out = projected(pred, hull, 0, 0.0, 0.0)
     np.testing.assert_allclose(out[0, :, :3], point, atol=1e-12)
     # a recorded demo's quaternions are in the quaternion hull; −q is the same rotation
     flipped = pred.copy()
     flipped[..., 3:] *= -1.0
-    again = project_onto_hull(flipped, np.zeros(1, np.int64), hull, 0.0, 0.0)
+    again = projected(flipped, hull, 0, 0.0, 0.0)
     np.testing.assert_allclose(
         np.abs(np.sum(again[0, :, 3:] * poses[1, :, 3:], -1)), 1.0, atol=1e-12
     )
@@ -51,7 +57,7 @@ def test_the_part_outside_the_hull_is_scaled_by_the_residual_weight(residual: fl
     normal = rng.normal(size=span.shape[1])
     normal -= np.linalg.lstsq(span.T, normal, rcond=None)[0] @ span  # orthogonal to the span
     pred = np.concatenate([inside + normal.reshape(15, 3), poses[0, :, 3:]], axis=-1)[None]
-    out = project_onto_hull(pred, np.zeros(1, np.int64), hull, residual, 1.0)
+    out = projected(pred, hull, 0, residual, 1.0)
     np.testing.assert_allclose(out[0, :, :3], inside + residual * normal.reshape(15, 3), atol=1e-10)
     np.testing.assert_allclose(out[0, :, 3:], pred[0, :, 3:], atol=1e-12)  # residual 1
 
@@ -62,7 +68,7 @@ def test_projected_quaternions_are_unit_and_closer_to_the_demos() -> None:
     hull = one_task_hull(poses)
     noisy = poses[3].copy()
     noisy[:, 3:] = quat_normalise(noisy[:, 3:] + rng.normal(0.0, 0.05, (25, 4)))
-    out = project_onto_hull(noisy[None], np.zeros(1, np.int64), hull, 1.0, 0.0)[0]
+    out = projected(noisy[None], hull, 0, 1.0, 0.0)[0]
     np.testing.assert_allclose(np.linalg.norm(out[:, 3:], axis=-1), 1.0, atol=1e-12)
     before = np.linalg.norm(noisy[:, 3:] - poses[3, :, 3:])
     assert np.linalg.norm(out[:, 3:] - poses[3, :, 3:]) < 0.5 * before
@@ -82,13 +88,13 @@ def test_tasks_lengths_and_missing_orientation() -> None:
     np.testing.assert_allclose(hull.mean[1, :, :3], (targets[3, :, :3] + held[:, :3]) / 2)
     # task 1 has no orientation: its predicted quaternions are left as they are
     pred = np.concatenate([targets[3:4, :, :3], quat_about_axis(UP, np.full((1, 12), 2.0))], -1)
-    out = project_onto_hull(pred, np.ones(1, np.int64), hull, 0.0, 0.0)
+    out = projected(pred, hull, 1, 0.0, 0.0)
     np.testing.assert_allclose(out[..., 3:], pred[..., 3:])
     # a request longer than the hull holds its last step; a shorter one uses the first steps
     long = np.concatenate([a[:1], np.repeat(a[:1, -1:], 6, axis=1)], axis=1)
-    out = project_onto_hull(long, np.zeros(1, np.int64), hull, 0.0, 0.0)
+    out = projected(long, hull, 0, 0.0, 0.0)
     np.testing.assert_allclose(out, long, atol=1e-12)
-    short = project_onto_hull(a[1:2, :5], np.zeros(1, np.int64), hull, 0.0, 0.0)
+    short = projected(a[1:2, :5], hull, 0, 0.0, 0.0)
     np.testing.assert_allclose(short, a[1:2, :5], atol=1e-12)
 
 
@@ -96,7 +102,7 @@ def test_a_single_demo_is_the_whole_hull_and_a_missing_task_is_refused() -> None
     poses = demos(1, 10, np.random.default_rng(4))
     hull = one_task_hull(poses)
     other = demos(1, 10, np.random.default_rng(5))
-    out = project_onto_hull(other, np.zeros(1, np.int64), hull, 0.0, 0.0)
+    out = projected(other, hull, 0, 0.0, 0.0)
     np.testing.assert_allclose(out, poses, atol=1e-12)
     with pytest.raises(ValueError, match=r"≥ 1 demo of each of 2 tasks, got counts \[1, 0\]"):
         fit_hull(poses, np.ones((1, 10), bool), np.ones(1, bool), np.zeros(1, np.int64), 2)

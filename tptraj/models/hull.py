@@ -6,7 +6,7 @@ motion), K recorded trajectories of T steps span an affine subspace of R^(T×7) 
 of the scene (the ridge baselines) predicts inside that hull by construction; a network
 trained on rotated copies of the demos does not, and on scenes laid out like the recorded
 ones (a fixed jig, the world frame of the demos) the part of its prediction outside the hull
-is mostly error. `project_onto_hull` keeps the part inside and `residual` times the part
+is mostly error. `project` keeps the part inside and `residual` times the part
 outside (1: the prediction unchanged; 0: the hull point nearest to it), positions and
 quaternions apart, since their units differ.
 
@@ -81,8 +81,6 @@ def fit_hull(
     lengths = step_mask.sum(1)
     for i in range(n):  # a demo shorter than the hull holds its last pose
         held[i, lengths[i] :] = held[i, lengths[i] - 1]
-    task_steps = np.zeros(n_tasks, np.int64)
-    np.maximum.at(task_steps, task, lengths)
     mean = np.zeros((n_tasks, t_max, 7))
     mean[..., 6] = 1.0
     deviations = np.zeros((n_tasks, int(counts.max()), t_max, 7))
@@ -98,9 +96,6 @@ def fit_hull(
             mean[k, :, 3:] = quat_mean_grouped(q, np.repeat(np.arange(t_max), len(real_q)), t_max)
             aligned = quat_hemisphere_of(real_q[..., 3:], mean[k, :, 3:])
             deviations[k, : len(real_q), :, 3:] = aligned - mean[k, :, 3:]
-        # steps past the task's longest demo hold its last step
-        mean[k, task_steps[k] :] = mean[k, task_steps[k] - 1]
-        deviations[k, :, task_steps[k] :] = deviations[k, :, task_steps[k] - 1 : task_steps[k]]
     return DemoHull(mean, deviations, with_orientation)
 
 
@@ -112,44 +107,54 @@ def _held(array: np.ndarray, length: int) -> np.ndarray:
     return np.concatenate([array, tail], axis=-2)
 
 
-def _project(points: np.ndarray, deviations: np.ndarray, residual: float) -> np.ndarray:
-    """points (B, D) relative to the hull's mean; deviations (N, D) spanning it. Returns the
-    part of each point inside the span plus `residual` times the part outside."""
+def _span(deviations: np.ndarray) -> np.ndarray:
+    """(rank, D) orthonormal rows spanning the rows of deviations (N, D)."""
     _, singular, directions = np.linalg.svd(deviations, full_matrices=False)
-    keep = singular > RANK_TOLERANCE * max(float(singular[0]), 1.0)
-    basis = directions[keep]  # (rank, D) orthonormal rows
+    return directions[singular > RANK_TOLERANCE * max(float(singular[0]), 1.0)]
+
+
+@dataclass(frozen=True)
+class HullBasis:
+    """One task's hull at one request length L: mean (L, 7); positions (r, 3L) and
+    orientations (r', 4L) orthonormal rows spanning its deviations (orientations None where
+    the task has no orientation). What a projection needs, computed once per (task, L)."""
+
+    mean: np.ndarray
+    positions: np.ndarray
+    orientations: np.ndarray | None
+
+
+def hull_basis(hull: DemoHull, task: int, length: int) -> HullBasis:
+    """Task `task`'s hull cut or extended (last step held) to `length` steps."""
+    deviations = _held(hull.deviations[task], length)  # (N, L, 7)
+    return HullBasis(
+        _held(hull.mean[task], length),
+        _span(deviations[..., :3].reshape(len(deviations), -1)),
+        _span(deviations[..., 3:].reshape(len(deviations), -1))
+        if hull.with_orientation[task]
+        else None,
+    )
+
+
+def _project(points: np.ndarray, basis: np.ndarray, residual: float) -> np.ndarray:
+    """points (B, D) relative to the hull's mean, basis (r, D) orthonormal rows: the part of
+    each point inside the span plus `residual` times the part outside."""
     inside = points @ basis.T @ basis
     return inside + residual * (points - inside)
 
 
-def project_onto_hull(
-    poses: np.ndarray,
-    task: np.ndarray,
-    hull: DemoHull,
-    position_residual: float,
-    orientation_residual: float,
+def project(
+    poses: np.ndarray, basis: HullBasis, position_residual: float, orientation_residual: float
 ) -> np.ndarray:
-    """poses (B, L, 7) normalised predictions of tasks `task` (B,) projected onto their
-    task's hull (see the module docstring); returns (B, L, 7), unit quaternions."""
+    """poses (B, L, 7) normalised predictions of one task projected onto its hull `basis`
+    (see the module docstring); returns (B, L, 7), unit quaternions."""
     out = np.asarray(poses, np.float64).copy()
-    length = out.shape[1]
-    for k in np.unique(task):
-        rows = np.flatnonzero(task == k)
-        mean = _held(hull.mean[k], length)  # (L, 7)
-        deviations = _held(hull.deviations[k], length)  # (N, L, 7)
-        p = out[rows, :, :3] - mean[:, :3]
-        projected = _project(
-            p.reshape(len(rows), -1),
-            deviations[..., :3].reshape(len(deviations), -1),
-            position_residual,
-        )
-        out[rows, :, :3] = mean[:, :3] + projected.reshape(p.shape)
-        if hull.with_orientation[k]:
-            q = quat_hemisphere_of(out[rows, :, 3:], mean[:, 3:]) - mean[:, 3:]
-            projected = _project(
-                q.reshape(len(rows), -1),
-                deviations[..., 3:].reshape(len(deviations), -1),
-                orientation_residual,
-            )
-            out[rows, :, 3:] = quat_normalise(mean[:, 3:] + projected.reshape(q.shape))
+    mean = basis.mean
+    p = out[..., :3] - mean[:, :3]
+    projected = _project(p.reshape(len(p), -1), basis.positions, position_residual)
+    out[..., :3] = mean[:, :3] + projected.reshape(p.shape)
+    if basis.orientations is not None:
+        q = quat_hemisphere_of(out[..., 3:], mean[:, 3:]) - mean[:, 3:]
+        projected = _project(q.reshape(len(q), -1), basis.orientations, orientation_residual)
+        out[..., 3:] = quat_normalise(mean[:, 3:] + projected.reshape(q.shape))
     return out

@@ -31,7 +31,7 @@ from schemas.params.transformer import TransformerParams
 from tptraj import io
 from tptraj.data import POSE, DemoSet
 from tptraj.geometry import quat_mean_grouped, quat_normalise, quat_positive_w, quat_to_matrix
-from tptraj.models.hull import DemoHull, fit_hull, project_onto_hull
+from tptraj.models.hull import DemoHull, HullBasis, fit_hull, hull_basis, project
 from tptraj.models.protocol import TrajectoryModel, register
 from tptraj.models.transformer.configuration import (
     GRIPPER,
@@ -722,12 +722,18 @@ class TPTransformer(TrajectoryModel):
         return out
 
     def _projected(self, poses: np.ndarray, task_col: int) -> np.ndarray:
-        """poses (B, L, 7) of one task, moved toward its hull (unchanged without one)."""
+        """poses (B, L, 7) of one task, moved toward its hull (unchanged without one); the
+        hull's basis at this length is cached (an SVD, as costly as decoding one scene)."""
         hull, how = self.hull_, self.config.hull_projection
         if hull is None or how is None:
             return poses
-        task = np.full(len(poses), task_col - self.vocab_.first_task_column)
-        return project_onto_hull(poses, task, hull, how.position_residual, how.orientation_residual)
+        key = ("hull", task_col, poses.shape[1])
+        if key not in self._inference_cache:
+            task = task_col - self.vocab_.first_task_column
+            self._inference_cache[key] = hull_basis(hull, task, poses.shape[1])
+        basis = self._inference_cache[key]
+        assert isinstance(basis, HullBasis)
+        return project(poses, basis, how.position_residual, how.orientation_residual)
 
     def _network(self, precision: Precision) -> TPTransformerNet:
         if precision == "float32":
