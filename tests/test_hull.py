@@ -106,3 +106,32 @@ def test_a_single_demo_is_the_whole_hull_and_a_missing_task_is_refused() -> None
     np.testing.assert_allclose(out, poses, atol=1e-12)
     with pytest.raises(ValueError, match=r"≥ 1 demo of each of 2 tasks, got counts \[1, 0\]"):
         fit_hull(poses, np.ones((1, 10), bool), np.ones(1, bool), np.zeros(1, np.int64), 2)
+
+
+def test_a_quaternion_weight_lets_the_positions_choose_the_orientation() -> None:
+    rng = np.random.default_rng(7)
+    poses = demos(5, 20, rng)
+    # orientations that vary in every component, so each demo's are far from the others'
+    poses[..., 3:] = quat_normalise(poses[..., 3:] + rng.normal(0.0, 0.3, (5, 20, 4)))
+    hull = one_task_hull(poses)
+    pred = poses[2].copy()  # demo 2's positions, its orientation noisy
+    pred[:, 3:] = quat_normalise(pred[:, 3:] + rng.normal(0.0, 0.05, (20, 4)))
+
+    def quats(weight: float | None, residual: float = 0.0) -> np.ndarray:
+        basis = hull_basis(hull, 0, 20, weight)
+        return project(pred[None], basis, 0.0, residual)[0, :, 3:]
+
+    def error(q: np.ndarray) -> float:
+        return float(np.abs(np.abs(np.sum(q * poses[2, :, 3:], -1)) - 1.0).max())
+
+    # a small weight: the demo weights come from the positions, which single out demo 2
+    assert error(quats(1e-4)) < 1e-6
+    assert error(quats(None)) > 1e-4  # its own hull holds other orientations close to the noise
+    # a large one: the quaternions choose for themselves, as on their own hull
+    np.testing.assert_allclose(quats(1e4), quats(None), atol=1e-6)
+    np.testing.assert_allclose(quats(1.0, residual=1.0), pred[:, 3:], atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(quats(3.0), axis=-1), 1.0, atol=1e-12)
+    # one set of demo weights for the whole pose: a recorded demo is in the joint hull
+    again = project(poses[2][None], hull_basis(hull, 0, 20, 3.0), 0.0, 0.0)[0]
+    np.testing.assert_allclose(again[:, :3], poses[2, :, :3], atol=1e-10)
+    assert error(again[:, 3:]) < 1e-10

@@ -705,3 +705,42 @@ def test_hull_projection_predicts_inside_the_recorded_demos_hull(tmp_path) -> No
     (tmp_path / "plain" / "weights.safetensors").rename(tmp_path / "m" / "weights.safetensors")
     with pytest.raises(ValueError, match="the config has hull_projection, expected the arrays"):
         TPTransformer.load(tmp_path / "m")
+
+
+def val_ade_mm(pred: pd.DataFrame, val: DemoSet) -> float:
+    """Mean over `val`'s demos of the mean step position error, in mm (the training log's)."""
+    assert val.trajectories is not None and val.stats is not None
+    both = pred.merge(val.trajectories, on=["demo_id", "step"], suffixes=("", "_true"))
+    err = np.linalg.norm(
+        both[["x", "y", "z"]].to_numpy() - both[["x_true", "y_true", "z_true"]].to_numpy(), axis=1
+    )
+    return float(pd.Series(err).groupby(both["demo_id"]).mean().mean() * val.stats.scale)
+
+
+def best_val_ade_mm(model: TPTransformer) -> float:
+    scores = [row["val_ade_mm"] for row in model.history_]
+    assert all(isinstance(v, float) for v in scores)
+    return min(float(v) for v in scores if v is not None)
+
+
+def test_select_epoch_chooses_the_epoch_on_the_projected_validation_prediction(tmp_path) -> None:
+    train, val = normalised_sets(4, 2)
+    request, run = val.without_trajectories(), tmp_path / "run"
+    inference_only = {"position_residual": 0.0, "orientation_residual": 0.0}
+    plain = tiny_model(max_epochs=4, hull_projection=inference_only)
+    plain.fit(train, val, np.random.default_rng(5), FitContext(run_dir=run))
+    # without select_epoch the log scores the network's own prediction, not the projected one
+    best = best_val_ade_mm(plain)
+    raw = tiny_model(max_epochs=4).fit(
+        train, val, np.random.default_rng(5), FitContext(run_dir=run)
+    )
+    assert val_ade_mm(raw.predict(request), val) == pytest.approx(best, rel=1e-4)
+    assert abs(val_ade_mm(plain.predict(request), val) - best) > 1e-2 * best
+    epochs: list[int] = []
+    model = tiny_model(max_epochs=4, hull_projection={**inference_only, "select_epoch": True})
+    model.fit(
+        train, val, np.random.default_rng(5), FitContext(run_dir=run, on_epoch_end=epochs.append)
+    )
+    assert epochs == [1, 2, 3, 4]  # the projection is part of this training: not reused
+    best = best_val_ade_mm(model)
+    assert val_ade_mm(model.predict(request), val) == pytest.approx(best, rel=1e-4)

@@ -106,13 +106,17 @@ models:
   # Each prediction is moved onto the affine hull of its sub-task's recorded train demos
   # (tptraj/models/hull.py), keeping a quarter of its positions' part outside the hull and none
   # of its quaternions': 12.37 mm / NDQ 0.033 against 12.78 / 0.044 over seeds 9871-9875,
-  # better on each (footnote 40); the test scenes share the recorded demos' frame (fixed jig)
+  # better on each (footnote 40); the test scenes share the recorded demos' frame (fixed jig).
+  # The pose is projected at once onto the joint hull of [positions, 2·quaternions], and each
+  # member's epoch is chosen on its projected validation prediction: 12.07 mm / NDQ 0.032,
+  # better on each seed (footnote 41)
   tp_transformer_ensemble:
     members: 2
     model: {preset: default, max_epochs: 40, batch_size: 32, warmup_epochs: 2, patience: 40,
             output: offset_from_mean, d_model: 128, d_ff: 512, attention_dropout: 0.0,
             n_encoder_layers: 1, n_decoder_layers: 1, decoder_stride: 2,
-            hull_projection: {position_residual: 0.25, orientation_residual: 0.0}}
+            hull_projection: {position_residual: 0.25, orientation_residual: 0.0,
+                              quaternion_weight: 2.0, select_epoch: true}}
   tpgmm: {up_axis: z}
   kmp: {up_axis: z}
   tppromp: {up_axis: z}

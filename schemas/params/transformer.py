@@ -74,11 +74,20 @@ class HullProjection(ParamsSection):
     """`hull_projection` of a TP-Transformer: each prediction is moved toward the affine hull
     of its task's recorded training trajectories (tptraj/models/hull.py), keeping `residual`
     times its part outside the hull (1: unchanged, 0: the nearest hull point). For
-    phase-aligned demos whose new scenes are laid out like the recorded ones; it changes
-    inference only (the network, its training and its checkpoints are the same)."""
+    phase-aligned demos whose new scenes are laid out like the recorded ones. Unless
+    `select_epoch`, it changes inference only (the network, its training and its checkpoints
+    are the same, so changing the residuals reuses a finished training)."""
 
     position_residual: float = Field(default=0.0, ge=0, le=1)
     orientation_residual: float = Field(default=0.0, ge=0, le=1)
+    # None: positions and quaternions projected onto their own hulls apart. w: the pose at
+    # once, onto the joint hull of the positions and w-scaled quaternions (normalised units):
+    # one set of demo weights per prediction for both, so the positions help choose the
+    # orientation and the orientation the positions
+    quaternion_weight: float | None = Field(default=None, gt=0)
+    # True: the best epoch is the one whose *projected* validation prediction scores best
+    # (what is predicted is what is selected); the projection is then part of the training
+    select_epoch: bool = False
 
 
 class TransformerParams(ParamsSection):

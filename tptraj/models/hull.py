@@ -8,7 +8,10 @@ trained on rotated copies of the demos does not, and on scenes laid out like the
 ones (a fixed jig, the world frame of the demos) the part of its prediction outside the hull
 is mostly error. `project` keeps the part inside and `residual` times the part
 outside (1: the prediction unchanged; 0: the hull point nearest to it), positions and
-quaternions apart, since their units differ.
+quaternions apart, since their units differ. With a `quaternion_weight` w the whole pose is
+projected at once, onto the joint hull of [positions, w·quaternions]: one set of demo weights
+per prediction explains its positions and its orientation together (as a per-step linear
+model's do), so what the network is surer of, mostly its positions, helps choose the rest.
 
 Only recorded demos span the hull (`index.source_demo == demo_id`): rotated copies would
 add the rotations back. A demo shorter than its task's longest holds its last pose, and a
@@ -116,45 +119,68 @@ def _span(deviations: np.ndarray) -> np.ndarray:
 @dataclass(frozen=True)
 class HullBasis:
     """One task's hull at one request length L: mean (L, 7); positions (r, 3L) and
-    orientations (r', 4L) orthonormal rows spanning its deviations (orientations None where
-    the task has no orientation). What a projection needs, computed once per (task, L)."""
+    orientations (r', 4L) orthonormal rows spanning its position and quaternion deviations
+    (orientations None where the task has no orientation); with a quaternion_weight w, joint
+    (r'', 7L) rows spanning the joint deviations [positions, w·quaternions]. What a projection
+    needs, computed once per (task, L)."""
 
     mean: np.ndarray
     positions: np.ndarray
     orientations: np.ndarray | None
+    joint: np.ndarray | None = None
+    quaternion_weight: float | None = None
 
 
-def hull_basis(hull: DemoHull, task: int, length: int) -> HullBasis:
+def hull_basis(
+    hull: DemoHull, task: int, length: int, quaternion_weight: float | None = None
+) -> HullBasis:
     """Task `task`'s hull cut or extended (last step held) to `length` steps."""
     deviations = _held(hull.deviations[task], length)  # (N, L, 7)
+    positions = deviations[..., :3].reshape(len(deviations), -1)  # (N, 3L)
+    orientations = joint = None
+    if hull.with_orientation[task]:
+        quats = deviations[..., 3:].reshape(len(deviations), -1)  # (N, 4L)
+        orientations = _span(quats)
+        if quaternion_weight is not None:
+            joint = _span(np.concatenate([positions, quaternion_weight * quats], axis=1))
     return HullBasis(
         _held(hull.mean[task], length),
-        _span(deviations[..., :3].reshape(len(deviations), -1)),
-        _span(deviations[..., 3:].reshape(len(deviations), -1))
-        if hull.with_orientation[task]
-        else None,
+        _span(positions),
+        orientations,
+        joint,
+        quaternion_weight,
     )
 
 
-def _project(points: np.ndarray, basis: np.ndarray, residual: float) -> np.ndarray:
+def _inside(points: np.ndarray, basis: np.ndarray) -> np.ndarray:
     """points (B, D) relative to the hull's mean, basis (r, D) orthonormal rows: the part of
-    each point inside the span plus `residual` times the part outside."""
-    inside = points @ basis.T @ basis
-    return inside + residual * (points - inside)
+    each point inside the span."""
+    return points @ basis.T @ basis
 
 
 def project(
     poses: np.ndarray, basis: HullBasis, position_residual: float, orientation_residual: float
 ) -> np.ndarray:
     """poses (B, L, 7) normalised predictions of one task projected onto its hull `basis`
-    (see the module docstring); returns (B, L, 7), unit quaternions."""
+    (see the module docstring): the part inside the hull plus the residual times the part
+    outside, positions and quaternions each their own residual; returns (B, L, 7), unit
+    quaternions."""
     out = np.asarray(poses, np.float64).copy()
     mean = basis.mean
-    p = out[..., :3] - mean[:, :3]
-    projected = _project(p.reshape(len(p), -1), basis.positions, position_residual)
-    out[..., :3] = mean[:, :3] + projected.reshape(p.shape)
-    if basis.orientations is not None:
-        q = quat_hemisphere_of(out[..., 3:], mean[:, 3:]) - mean[:, 3:]
-        projected = _project(q.reshape(len(q), -1), basis.orientations, orientation_residual)
-        out[..., 3:] = quat_normalise(mean[:, 3:] + projected.reshape(q.shape))
+    p = (out[..., :3] - mean[:, :3]).reshape(len(out), -1)  # (B, 3L)
+    q = (quat_hemisphere_of(out[..., 3:], mean[:, 3:]) - mean[:, 3:]).reshape(len(out), -1)
+    q_inside = None
+    if basis.joint is not None and basis.quaternion_weight is not None:
+        w = basis.quaternion_weight
+        inside = _inside(np.concatenate([p, w * q], axis=1), basis.joint)  # (B, 7L)
+        p_inside, q_inside = inside[:, : p.shape[1]], inside[:, p.shape[1] :] / w
+    else:
+        p_inside = _inside(p, basis.positions)
+        if basis.orientations is not None:
+            q_inside = _inside(q, basis.orientations)
+    moved = p_inside + position_residual * (p - p_inside)
+    out[..., :3] = mean[:, :3] + moved.reshape(out[..., :3].shape)
+    if q_inside is not None:
+        moved = q_inside + orientation_residual * (q - q_inside)
+        out[..., 3:] = quat_normalise(mean[:, 3:] + moved.reshape(out[..., 3:].shape))
     return out

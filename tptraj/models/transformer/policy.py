@@ -446,10 +446,15 @@ class TPTransformer(TrajectoryModel):
             raise ValueError(f"{self.name}.fit: the validation set has no trajectories")
         seed = int(rng.integers(2**62))
         assert data.targets is not None and self.stats_ is not None
+        hull = p.hull_projection
         run_id = fingerprint(
             CODE_VERSION,
             # the projection acts on the trained network's output: another one trains the same
-            p.model_dump(mode="json", exclude={"hull_projection"}),
+            # (unless the epoch is chosen on the projected prediction)
+            p.model_dump(
+                mode="json",
+                exclude=None if hull is not None and hull.select_epoch else {"hull_projection"},
+            ),
             vocab.to_json(),
             seed,
             data.objects,
@@ -490,11 +495,12 @@ class TPTransformer(TrajectoryModel):
                 for row in state.history:
                     self._log(ctx.live, row)
             self.vocab_ = vocab
+            self.hull_ = None if hull is None else recorded_hull(train, data, vocab)
+            self._inference_cache = {}
             self._train_loop(net, opt, shuffle, state, best, data, val_data, scale, ckpt, run_id)
             net.load_state_dict(best)
         net.eval()
         self.net_, self.vocab_, self.history_ = net, vocab, state.history
-        self.hull_ = None if p.hull_projection is None else recorded_hull(train, data, vocab)
         self._inference_cache = {}
 
     def _train_loop(
@@ -571,6 +577,8 @@ class TPTransformer(TrajectoryModel):
                         val_data.step_mask,
                         self._prior_rows(val_data.task_cols, val_data.step_mask.shape[1]),
                     )
+                if p.hull_projection is not None and p.hull_projection.select_epoch:
+                    pv = self._projected_batch(pv, val_data)
                 ade, row["val_ndq"] = position_metrics(pv, val_data)
                 row["val_ade_mm"] = ade * scale
             score = row["val_ade_mm"] if row["val_ade_mm"] is not None else total / n
@@ -730,10 +738,22 @@ class TPTransformer(TrajectoryModel):
         key = ("hull", task_col, poses.shape[1])
         if key not in self._inference_cache:
             task = task_col - self.vocab_.first_task_column
-            self._inference_cache[key] = hull_basis(hull, task, poses.shape[1])
+            self._inference_cache[key] = hull_basis(
+                hull, task, poses.shape[1], how.quaternion_weight
+            )
         basis = self._inference_cache[key]
         assert isinstance(basis, HullBasis)
         return project(poses, basis, how.position_residual, how.orientation_residual)
+
+    def _projected_batch(self, pred: torch.Tensor, batch: Batch) -> torch.Tensor:
+        """pred (B, T_max, 7) of `batch`'s demos, each moved toward its task's hull over its
+        own steps (the padding stays as it was)."""
+        out = pred.detach().to(torch.float64).numpy().copy()
+        keys = np.stack([batch.task_cols.numpy(), batch.step_mask.sum(1).numpy()], axis=1)
+        for task_col, length in np.unique(keys, axis=0):
+            group = np.flatnonzero((keys == (task_col, length)).all(axis=1))
+            out[group, :length] = self._projected(out[group, :length], int(task_col))
+        return torch.from_numpy(out).to(pred.dtype)
 
     def _network(self, precision: Precision) -> TPTransformerNet:
         if precision == "float32":
