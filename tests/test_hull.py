@@ -90,6 +90,9 @@ def test_tasks_lengths_and_missing_orientation() -> None:
     pred = np.concatenate([targets[3:4, :, :3], quat_about_axis(UP, np.full((1, 12), 2.0))], -1)
     out = projected(pred, hull, 1, 0.0, 0.0)
     np.testing.assert_allclose(out[..., 3:], pred[..., 3:])
+    # ... also with a quaternion weight, whose positions are then projected on their own
+    joint = project(pred, hull_basis(hull, 1, 12, 2.0), 0.0, 0.0)
+    np.testing.assert_allclose(joint, out, atol=1e-12)
     # a request longer than the hull holds its last step; a shorter one uses the first steps
     long = np.concatenate([a[:1], np.repeat(a[:1, -1:], 6, axis=1)], axis=1)
     out = projected(long, hull, 0, 0.0, 0.0)
