@@ -718,9 +718,9 @@ def val_ade_mm(pred: pd.DataFrame, val: DemoSet) -> float:
 
 
 def best_val_ade_mm(model: TPTransformer) -> float:
-    scores = [row["val_ade_mm"] for row in model.history_]
-    assert all(isinstance(v, float) for v in scores)
-    return min(float(v) for v in scores if v is not None)
+    scores = [v for row in model.history_ if isinstance(v := row["val_ade_mm"], float)]
+    assert len(scores) == len(model.history_)  # every epoch was scored on validation
+    return min(scores)
 
 
 def test_select_epoch_chooses_the_epoch_on_the_projected_validation_prediction(tmp_path) -> None:

@@ -726,7 +726,7 @@ class TPTransformer(TrajectoryModel):
                     prior = None if prior is None else prior.to(dtype)
                     pred = net.decode(stream, step_allowed, memory, allowed, int(length), prior)
                     out[idx.numpy(), :length] = pred.to(torch.float64).numpy()
-                out[group, :length] = self._projected(out[group, :length], int(task_col))
+        self._project_rows(out, task_cols, steps)
         return out
 
     def _projected(self, poses: np.ndarray, task_col: int) -> np.ndarray:
@@ -745,14 +745,20 @@ class TPTransformer(TrajectoryModel):
         assert isinstance(basis, HullBasis)
         return project(poses, basis, how.position_residual, how.orientation_residual)
 
-    def _projected_batch(self, pred: torch.Tensor, batch: Batch) -> torch.Tensor:
-        """pred (B, T_max, 7) of `batch`'s demos, each moved toward its task's hull over its
-        own steps (the padding stays as it was)."""
-        out = pred.detach().to(torch.float64).numpy().copy()
-        keys = np.stack([batch.task_cols.numpy(), batch.step_mask.sum(1).numpy()], axis=1)
+    def _project_rows(self, poses: np.ndarray, task_cols: np.ndarray, lengths: np.ndarray) -> None:
+        """poses (N, T_max, 7) float64 of demos of tasks task_cols and lengths (N,), each moved
+        in place toward its task's hull over its own steps (the padding stays as it was)."""
+        if self.hull_ is None or self.config.hull_projection is None:
+            return
+        keys = np.stack([task_cols, lengths], axis=1)
         for task_col, length in np.unique(keys, axis=0):
-            group = np.flatnonzero((keys == (task_col, length)).all(axis=1))
-            out[group, :length] = self._projected(out[group, :length], int(task_col))
+            group = np.flatnonzero((keys[:, 0] == task_col) & (keys[:, 1] == length))
+            poses[group, :length] = self._projected(poses[group, :length], int(task_col))
+
+    def _projected_batch(self, pred: torch.Tensor, batch: Batch) -> torch.Tensor:
+        """pred (B, T_max, 7) of `batch`'s demos, each moved toward its task's hull."""
+        out = pred.detach().to(torch.float64).numpy().copy()
+        self._project_rows(out, batch.task_cols.numpy(), batch.step_mask.sum(1).numpy())
         return torch.from_numpy(out).to(pred.dtype)
 
     def _network(self, precision: Precision) -> TPTransformerNet:
