@@ -43,6 +43,32 @@ def test_positive_w_picks_one_sign_of_each_rotation(rng: np.random.Generator) ->
     assert np.allclose(np.abs(np.sum(fixed * q, axis=1)), 1.0)  # the same rotations
 
 
+def test_sign_free_mean_ignores_the_signs_of_a_widely_spread_set(rng: np.random.Generator) -> None:
+    # rotations within ±50° about one axis of a centre rotation of 170° (qw ≈ 0.09), so that
+    # both signs of qw occur, a minority of them stored as −q
+    axis = np.array([0.3, 0.2, 0.93]) / np.linalg.norm([0.3, 0.2, 0.93])
+    centre = g.quat_about_axis(axis, np.deg2rad(170.0))
+    angles = np.deg2rad(rng.uniform(-50, 50, 40))
+    spread = g.quat_about_axis(axis, angles)
+    q = g.quat_multiply(spread, np.broadcast_to(centre, (40, 4)))
+    assert np.any(q[:, 3] < 0) and np.any(q[:, 3] > 0)
+    signs = np.ones((40, 1))
+    signs[rng.choice(40, 12, replace=False)] = -1.0
+    mean = g.quat_sign_free_mean(q * signs)
+    # about one axis, the chordal mean is the turn by the angles' circular mean
+    expected = g.quat_multiply(
+        g.quat_about_axis(axis, np.arctan2(np.sin(angles).sum(), np.cos(angles).sum())), centre
+    )
+    assert g.quat_angle(mean, expected) < 1e-9
+    assert np.sum(mean * centre) > 0  # signed as most of the set
+    other = np.ones((40, 1))
+    other[rng.choice(40, 12, replace=False)] = -1.0
+    assert np.allclose(g.quat_sign_free_mean(q * other), mean)  # another minority flipped
+    assert np.allclose(g.quat_sign_free_mean(-q * signs), -mean)  # all flipped
+    with pytest.raises(ValueError, match=r"expected q of shape \(K ≥ 1, 4\), got \(0, 4\)"):
+        g.quat_sign_free_mean(np.zeros((0, 4)))
+
+
 def test_scalar_first_conversion() -> None:
     assert np.allclose(g.quat_from_scalar_first([0.5, 0.1, 0.2, 0.3]), [0.1, 0.2, 0.3, 0.5])
 

@@ -14,7 +14,7 @@ import torch
 
 from schemas.params.transformer import TransformerParams
 from tptraj.data import POSE, DemoSet, trajectories_frame
-from tptraj.geometry import quat_about_axis, quat_rotate, quat_slerp
+from tptraj.geometry import quat_about_axis, quat_multiply, quat_rotate, quat_slerp
 from tptraj.models.protocol import REGISTRY, FitContext
 from tptraj.models.transformer import (
     TPTransformer,
@@ -29,6 +29,7 @@ from tptraj.models.transformer.policy import ade_per_demo, encode, vocabulary_of
 from tptraj.prep.normalise import fit_stats
 
 torch.set_num_threads(1)
+QUAT = ["qx", "qy", "qz", "qw"]
 
 UP = np.array([0.0, 1.0, 0.0])
 TASKS = {  # task -> (objects in the scene, n_steps): different lengths and object counts
@@ -646,6 +647,74 @@ def test_positive_w_tokens_give_q_and_minus_q_one_token() -> None:
     assert vocab.token_width == plain.token_width  # the quaternion slot, no extra columns
     as_recorded = encode(DemoSet(val.index, flipped, None, val.stats), plain).objects
     assert not torch.equal(encode(val, plain).objects, as_recorded)
+
+
+def test_aligned_tokens_sign_each_quaternion_toward_its_reference_and_copies_as_their_demo(
+    tmp_path,
+) -> None:
+    train, val = normalised_sets(3, 2)
+    vocab = vocabulary_of(train, "quaternion_aligned")
+    # one reference per (task, object type) of the recorded scenes, and no extra columns
+    scenes = train.scenes.merge(train.index[["demo_id", "task"]], on="demo_id")
+    pairs = {(str(t), str(o)) for t, o in zip(scenes["task"], scenes["object_type"], strict=True)}
+    assert {(t, o) for t, o, _ in vocab.rotation_reference} == pairs
+    assert vocab.token_width == vocabulary_of(train).token_width
+    # q and −q (one rotation) give one token, on the reference's side
+    flipped = val.scenes.copy()
+    flipped[QUAT] *= np.where(np.arange(len(flipped)) % 2 == 0, -1.0, 1.0)[:, None]
+    a, b = encode(val, vocab), encode(DemoSet(val.index, flipped, None, val.stats), vocab)
+    assert torch.equal(a.objects, b.objects)
+    tasks = np.array(val.index["task"])
+    types = np.array(vocab.object_types)[a.objects[..., 7 : vocab.first_task_column].argmax(-1)]
+    for i, j in zip(*np.nonzero(a.object_mask.numpy()), strict=True):
+        ref = np.array(vocab.reference_of(str(tasks[i]), str(types[i, j])))
+        assert float(a.objects[i, j, 3:7].double().numpy() @ ref) >= 0.0
+    # a rotated copy keeps its recorded demo's sign, even where its own would be the other one:
+    # its token is the demo's aligned token turned, continuous in the turn's angle
+    demo = train.index.iloc[0]
+    scene = train.scenes[train.scenes["demo_id"] == demo["demo_id"]]
+    turns = quat_about_axis(UP, np.deg2rad(np.arange(-180, 181, 30)))
+    copies = [f"{demo['demo_id']}~aug{k:02d}" for k in range(len(turns))]
+    copy_scenes = []
+    for cid, turn in zip(copies, turns, strict=True):
+        turned = scene.assign(demo_id=cid)
+        turned[QUAT] = quat_multiply(turn, scene[QUAT].to_numpy())
+        copy_scenes.append(turned)
+    augmented = replace(
+        train,
+        index=pd.concat(
+            [train.index]
+            + [train.index.iloc[[0]].assign(demo_id=c, source="augment") for c in copies],
+            ignore_index=True,
+        ),
+        scenes=pd.concat([train.scenes, *copy_scenes], ignore_index=True),
+        trajectories=None,
+    )
+    tokens = encode(augmented, vocab).objects
+    recorded = tokens[0, : len(scene), 3:7].double().numpy()
+    ref = np.array([vocab.reference_of(str(demo["task"]), str(o)) for o in scene["object_type"]])
+    own_side_differs = False
+    for k, turn in enumerate(turns):
+        copy = tokens[len(train) + k, : len(scene), 3:7].double().numpy()
+        assert np.allclose(copy, quat_multiply(turn, recorded), atol=1e-6)
+        own_side_differs |= bool(np.any(np.sum(copy * ref, axis=1) < 0))
+    assert own_side_differs  # the test would pass vacuously otherwise
+    # saved and loaded with the model; the array fast path aligns as encode does
+    model = tiny_model(max_epochs=1, object_rotation="quaternion_aligned")
+    model.fit(train, val, np.random.default_rng(0))
+    model.save(tmp_path / "m")
+    loaded = TPTransformer.load(tmp_path / "m")
+    assert loaded.vocab_ == model.vocab_ and loaded.vocab_.rotation_reference
+    world = val.to_world()
+    first = world.index.iloc[0]
+    objects = world.scenes[world.scenes["demo_id"] == first["demo_id"]]
+    poses = objects[POSE].to_numpy(np.float64)
+    negated = poses.copy()
+    negated[:, 3:] *= -1.0
+    kinds, task = list(objects["object_type"]), str(first["task"])
+    assert np.array_equal(
+        loaded.predict_arrays(poses, kinds, task), loaded.predict_arrays(negated, kinds, task)
+    )
 
 
 def test_hull_projection_predicts_inside_the_recorded_demos_hull(tmp_path) -> None:

@@ -11,6 +11,7 @@ from pathlib import Path
 from types import ModuleType
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from schemas.params.prep import AugmentParams
@@ -171,3 +172,36 @@ def test_counts_below_one_are_refused_with_the_flag_named(flag: str, value: str)
     )
     assert done.returncode == 2
     assert f"{flag}: expected an integer >= 1, got 0" in done.stderr
+
+
+def test_warped_copies_keep_their_path_ends_and_order_and_the_recorded_demos_stay() -> None:
+    demos = aligned_demos(np.random.default_rng(5), {"a": 6})
+    out = augment_demos(demos, AugmentParams(copies=2), "y", np.random.default_rng(0))
+    warped = _val_sweep().warped(out, 3.0, np.random.default_rng(1))
+    assert out.trajectories is not None and warped.trajectories is not None
+    before = out.trajectories.set_index(["demo_id", "step"]).sort_index()
+    after = warped.trajectories.set_index(["demo_id", "step"]).sort_index()
+    assert before.index.equals(after.index)
+    source = dict(zip(out.index["demo_id"], out.index["source"], strict=True))
+    for demo_id in out.demo_ids:
+        new = after[after.index.get_level_values("demo_id") == demo_id]
+        old = before[before.index.get_level_values("demo_id") == demo_id]
+        if source[demo_id] != "augment":
+            pd.testing.assert_frame_equal(new, old)  # recorded demos are left alone
+            continue
+        moved = np.linalg.norm(new[XYZ].to_numpy() - old[XYZ].to_numpy(), axis=1)
+        assert moved[0] < 1e-12 and moved[-1] < 1e-12 and moved.max() > 1e-3  # ends kept
+        # every new point lies on the old path's polyline, visited in order: re-timed only
+        old_xyz, new_xyz = old[XYZ].to_numpy(), new[XYZ].to_numpy()
+        seg = np.diff(old_xyz, axis=0)
+        progress = []
+        for p in new_xyz:
+            t = np.clip(np.einsum("ij,ij->i", p - old_xyz[:-1], seg) / (seg**2).sum(1), 0, 1)
+            dist = np.linalg.norm(old_xyz[:-1] + t[:, None] * seg - p, axis=1)
+            k = int(np.argmin(dist))
+            assert dist[k] < 1e-9
+            progress.append(k + t[k])
+        assert np.all(np.diff(progress) >= -1e-9)
+        q = new[["qx", "qy", "qz", "qw"]].to_numpy()
+        assert np.allclose(np.linalg.norm(q, axis=1), 1.0)
+    pd.testing.assert_frame_equal(warped.scenes, out.scenes)

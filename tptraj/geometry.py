@@ -158,6 +158,22 @@ def quat_mean(q: ArrayLike, weights: ArrayLike | None = None) -> FloatArray:
     return quat_normalise(np.sum(w[:, None] * signs[:, None] * q, axis=0))
 
 
+def quat_sign_free_mean(q: ArrayLike) -> FloatArray:
+    """The mean rotation of quaternions q (K, 4) whatever their signs: the principal
+    eigenvector of Σ q qᵀ (Markley's average; q and −q contribute alike, so it suits widely
+    spread sets, unlike `quat_mean`), signed as most of q already are (ties: the first's)."""
+    q = np.asarray(q, dtype=np.float64)
+    if q.ndim != 2 or q.shape[1] != 4 or len(q) == 0:
+        raise ValueError(f"quat_sign_free_mean: expected q of shape (K ≥ 1, 4), got {q.shape}")
+    _, vectors = np.linalg.eigh(q.T @ q)
+    mean = vectors[:, -1]
+    dots = q @ mean
+    agree, disagree = int(np.sum(dots > 0)), int(np.sum(dots < 0))
+    if disagree > agree or (disagree == agree and dots[0] < 0):
+        mean = -mean
+    return quat_normalise(mean)
+
+
 def quat_mean_grouped(q: ArrayLike, groups: ArrayLike, n_groups: int) -> FloatArray:
     """`quat_mean` of each group at once: q (K, 4), groups (K,) integer labels in
     [0, n_groups), every label present. Each member is sign-aligned to its group's first

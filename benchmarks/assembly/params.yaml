@@ -109,12 +109,16 @@ models:
   # better on each (footnote 40); the test scenes share the recorded demos' frame (fixed jig).
   # The pose is projected at once onto the joint hull of [positions, 2·quaternions], and each
   # member's epoch is chosen on its projected validation prediction: 12.07 mm / NDQ 0.032,
-  # better on each seed (footnote 41)
+  # better on each seed (footnote 41). The object quaternions enter signed toward their (task,
+  # type)'s mean rotation (`object_rotation: quaternion_aligned`; the recorded signs are
+  # arbitrary, and the bolt is often turned ~180°, where qw ≥ 0 jumps): 12.02 mm / NDQ 0.026
+  # against 12.19 / 0.032 on an AMD EPYC, NDQ better on each seed (footnote 43)
   tp_transformer_ensemble:
     members: 2
     model: {preset: default, max_epochs: 40, batch_size: 32, warmup_epochs: 2, patience: 40,
             output: offset_from_mean, d_model: 128, d_ff: 512, attention_dropout: 0.0,
             n_encoder_layers: 1, n_decoder_layers: 1, decoder_stride: 2,
+            object_rotation: quaternion_aligned,
             hull_projection: {position_residual: 0.25, orientation_residual: 0.0,
                               quaternion_weight: 2.0, select_epoch: true}}
   tpgmm: {up_axis: z}

@@ -12,7 +12,9 @@ does: those types' orientations become unknown), or `import.drop_objects=[action
 gripper's step-0 pose, known before the robot moves, as one more scene object), or
 `jitter.scale=0.5` (`ridge_jittered`: each copy's scene is first jittered as the data's scenes
 vary and its path moved by the ridge's answer, then rotated), or `shift.mm=30` (`shifted`: each
-rotated copy also moved by a horizontal offset ~ N(0, 30² mm²)), or `canonical.frame=jig1`
+rotated copy also moved by a horizontal offset ~ N(0, 30² mm²)), or `warp.steps=1.5`
+(`warped`: each copy's trajectory re-timed by a smooth monotone warp of about that many
+steps), or `canonical.frame=jig1`
 (`in_object_heading`: every demo turned by minus that object's heading) or
 `canonical.orientation_frame=jig1` (only the gripper's quaternions turned so); values are
 YAML. Run from the project root after `dvc repro benchmarks/assembly/dvc.yaml` (it reads each seed's
@@ -22,7 +24,10 @@ one JSON line per seed and appends a summary line to --log.
 
 `--members M` trains M models (training seeds 0..M-1) per data seed and scores their mean
 prediction (default: the entry's members, 1 for `tp_transformer`; the benchmark's ensemble
-draws its members' seeds from its own generator instead). `--threads N` overrides
+draws its members' seeds from its own generator instead); `--first-member K` starts the
+members' training seeds at K, and `--keep DIR` writes each member's validation predictions
+there (`<seed>_member<k>.parquet`), so members of several runs can be averaged afterwards.
+`--threads N` overrides
 `train.threads` (two runs at 1 thread each share 2 cores; compare rows measured with the same
 thread count and CPU only).
 
@@ -46,13 +51,15 @@ import pandas as pd
 import torch
 import yaml
 
+from schemas import TrajectoryRow
 from schemas.params.prep import AugmentParams
 from schemas.params.transformer import TransformerParams
 from tptraj.benchmark import transformer_entry
 from tptraj.cli import positive_int
 from tptraj.data import DemoSet, read_stats
-from tptraj.geometry import axis_vector, ndq, quat_about_axis, yaw_about
+from tptraj.geometry import axis_vector, ndq, quat_about_axis, quat_slerp, yaw_about
 from tptraj.importers import scenes_frame
+from tptraj.io import write_table
 from tptraj.models.ensemble import ensemble_mean
 from tptraj.models.reference import RidgeBaseline, object_features
 from tptraj.models.transformer import TPTransformer
@@ -179,6 +186,40 @@ def shifted(demos: DemoSet, sigma_mm: float, up_axis: str, rng: np.random.Genera
     return replace(demos, scenes=moved[0], trajectories=moved[1])
 
 
+def warped(demos: DemoSet, max_steps: float, rng: np.random.Generator) -> DemoSet:
+    """`demos` with every augmented copy's trajectory re-timed by its own smooth monotone
+    warp τ(t) = t + Σ_k a_k sin(kπ t / (L − 1)), k = 1..3, a_k ~ U(−1, 1)·max_steps / k (the
+    path and its ends kept, the pose at step t read at τ(t): positions linear, quaternions
+    slerped between neighbouring steps); drawn per copy in index order. The demonstrator's
+    speed within a phase is not fixed by the scene (error_anatomy.py: most of the error is
+    along the path), so the copies tell the network that timing is noise, not scene. The
+    recorded demos and every scene stay as they are."""
+    assert demos.trajectories is not None
+    copies = demos.index["demo_id"][demos.index["source"] == "augment"].astype(str).to_numpy()
+    table = demos.trajectories.sort_values(["demo_id", "step"], kind="stable")
+    ids = table["demo_id"].astype(str).to_numpy()
+    poses = table[XYZ + QUAT].to_numpy(np.float64)
+    starts = {d: i for i, d in reversed(list(enumerate(ids)))}
+    counts = pd.Series(ids).value_counts()
+    k = np.arange(1, 4)
+    for demo in copies:
+        first, length = starts[demo], int(counts[demo])
+        a = rng.uniform(-1.0, 1.0, 3) * max_steps / k
+        t = np.arange(length, dtype=np.float64)
+        tau = t + np.sin(np.pi * np.outer(t, k) / max(length - 1, 1)) @ a
+        tau = np.maximum.accumulate(np.clip(tau, 0.0, length - 1))
+        left = np.minimum(np.floor(tau).astype(int), length - 1)
+        right = np.minimum(left + 1, length - 1)
+        frac = tau - left
+        rows = poses[first : first + length].copy()
+        pos = rows[left, :3] * (1 - frac[:, None]) + rows[right, :3] * frac[:, None]
+        quat = quat_slerp(rows[left, 3:], rows[right, 3:], frac)
+        poses[first : first + length] = np.concatenate([pos, quat], axis=1)
+    out = table.copy()
+    out[XYZ + QUAT] = poses
+    return replace(demos, trajectories=out.sort_index())
+
+
 def in_object_heading(
     demos: DemoSet, individual: str, up_axis: str, orientation_only: bool = False
 ) -> DemoSet:
@@ -248,6 +289,18 @@ def main() -> None:
     ap.add_argument(
         "--threads", type=positive_int, default=None, help="torch threads (default: train.threads)"
     )
+    ap.add_argument(
+        "--first-member",
+        type=int,
+        default=0,
+        help="the first member's training seed (members: first..first+M-1; default 0)",
+    )
+    ap.add_argument(
+        "--keep",
+        default=None,
+        help="folder for each member's validation predictions (<seed>_member<k>.parquet), "
+        "to combine members of several runs afterwards",
+    )
     ap.add_argument("--log", default=str(HERE / "val_sweep.log"))
     args = ap.parse_args()
     params = yaml.safe_load((HERE / "params.yaml").read_text())
@@ -261,6 +314,7 @@ def main() -> None:
         "import.start_token": False,
         "jitter.scale": 0.0,  # ridge_jittered's scale; 0: augment_demos alone
         "shift.mm": 0.0,  # shifted's sigma; 0: no translations
+        "warp.steps": 0.0,  # warped's amplitude; 0: the copies keep their demo's timing
         "canonical.frame": None,  # in_object_heading's object; None: the world frame
         "canonical.orientation_frame": None,  # the same for the gripper's orientation only
     }
@@ -295,6 +349,8 @@ def main() -> None:
             train = augment_demos(normalised, aug, up, np.random.default_rng(aug.seed))
         if float(special["shift.mm"]) > 0:
             train = shifted(train, float(special["shift.mm"]), up, np.random.default_rng(1))
+        if float(special["warp.steps"]) > 0:
+            train = warped(train, float(special["warp.steps"]), np.random.default_rng(2))
         val = normalised.split("val")
         if special["canonical.frame"] is not None:
             frame = str(special["canonical.frame"])
@@ -304,10 +360,15 @@ def main() -> None:
             train, val = (in_object_heading(d, frame, up, True) for d in (train, val))
         started = time.perf_counter()
         predictions, members = [], []
-        for member in range(n_members):  # members differ only in their training seed
+        # members differ only in their training seed
+        for member in range(args.first_member, args.first_member + n_members):
             model = TPTransformer(model_params).fit(train, val, np.random.default_rng(member))
             best = min(model.history_, key=lambda h: float(h["val_ade_mm"] or np.inf))
             predictions.append(model.predict(val.without_trajectories()))
+            if args.keep is not None:
+                Path(args.keep).mkdir(parents=True, exist_ok=True)
+                path = Path(args.keep) / f"{seed}_member{member}.parquet"
+                write_table(predictions[-1], TrajectoryRow, path)
             scores = val_scores(predictions[-1], val)
             members.append(
                 {

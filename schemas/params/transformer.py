@@ -112,8 +112,12 @@ class TransformerParams(ParamsSection):
     decoder_stride: int = Field(default=1, ge=1)
     # how an object token carries its orientation: "quaternion" (thesis eq. 3.5) or "matrix"
     # (its 9 rotation-matrix entries: continuous where a quaternion flips sign, e.g. near 180°)
-    # or "quaternion_positive_w" (the sign with qw ≥ 0: q and −q give one token)
-    object_rotation: Literal["quaternion", "matrix", "quaternion_positive_w"] = "quaternion"
+    # or "quaternion_positive_w" (the sign with qw ≥ 0: q and −q give one token) or
+    # "quaternion_aligned" (the sign nearer the sign-free mean rotation of that task's objects
+    # of that type in the recorded training scenes; a rotated copy keeps its demo's sign)
+    object_rotation: Literal[
+        "quaternion", "matrix", "quaternion_positive_w", "quaternion_aligned"
+    ] = "quaternion"
     # "pose": the head outputs the pose (thesis). "offset_from_mean": the head's output is
     # added to the per-task, per-step mean pose of the training trajectories (quaternion
     # renormalised) and starts at zero, so training starts from the mean baseline and the

@@ -7,7 +7,9 @@ Token layout (thesis eq. 3.5), width 7 + n_types + n_tasks:
 
 With `object_rotation: matrix` the quaternion slot stays zero and 9 columns for the object's
 rotation matrix follow the task's; with `quaternion_positive_w` the slot holds the sign of q
-with qw ≥ 0 (`Vocabulary.object_rotation`).
+with qw ≥ 0; with `quaternion_aligned` the sign nearer a reference rotation per (task, object
+type), learnt from the recorded training scenes (`Vocabulary.object_rotation`,
+`Vocabulary.rotation_reference`).
 
 Object tokens carry the object's initial pose (normalised positions). Decoder tokens are
 the same layout with the gripper's type and a zero pose, one per time step. An object whose
@@ -46,8 +48,13 @@ class Vocabulary:
     # "quaternion" as recorded; "quaternion_positive_w" the sign with qw ≥ 0, so q and −q (one
     # rotation) give one token, which still jumps for rotations near 180° (qw ≈ 0); "matrix"
     # the rotation matrix R (row-major, 9 columns after the task's), the quaternion slot left
-    # zero, continuous everywhere
+    # zero, continuous everywhere; "quaternion_aligned" the sign of q nearer its (task, object
+    # type)'s reference in `rotation_reference`: recorded signs are arbitrary from scene to
+    # scene, and a per-scene rule (qw ≥ 0) jumps for the rotations near 180° that some objects
+    # (a bolt turned over) are recorded in
     object_rotation: str = "quaternion"
+    # with "quaternion_aligned": ((task, object type, (qx, qy, qz, qw)), ...), sorted
+    rotation_reference: tuple[tuple[str, str, tuple[float, float, float, float]], ...] = ()
 
     def __post_init__(self) -> None:
         if self.object_rotation not in OBJECT_ROTATIONS:
@@ -65,6 +72,7 @@ class Vocabulary:
         rate_hz: float,
         task_steps: dict[str, int] | None = None,
         object_rotation: str = "quaternion",
+        rotation_reference: dict[tuple[str, str], tuple[float, float, float, float]] | None = None,
     ) -> Vocabulary:
         if GRIPPER in object_types:
             raise ValueError(f"scenes.object_type: {GRIPPER!r} is reserved for the gripper token")
@@ -77,7 +85,18 @@ class Vocabulary:
             rate_hz=rate_hz,
             task_steps=steps,
             object_rotation=object_rotation,
+            rotation_reference=tuple(
+                (t, o, q) for (t, o), q in sorted((rotation_reference or {}).items())
+            ),
         )
+
+    def reference_of(self, task: str, object_type: str) -> tuple[float, float, float, float]:
+        """The reference quaternion of `object_type` in `task` (identity where training saw
+        no oriented object of that type in that task)."""
+        for t, o, q in self.rotation_reference:
+            if t == task and o == object_type:
+                return q
+        return (0.0, 0.0, 0.0, 1.0)
 
     @property
     def rotation_matrix(self) -> bool:
@@ -123,6 +142,9 @@ class Vocabulary:
             "rate_hz": self.rate_hz,
             "task_steps": list(self.task_steps),
             "object_rotation": self.object_rotation,
+            "rotation_reference": [
+                {"task": t, "object_type": o, "q": list(q)} for t, o, q in self.rotation_reference
+            ],
         }
 
     @classmethod
@@ -134,7 +156,16 @@ class Vocabulary:
             rate_hz=float(data["rate_hz"]),
             task_steps=tuple(int(n) for n in data.get("task_steps", ())),
             object_rotation=str(data.get("object_rotation", _saved_rotation(data))),
+            rotation_reference=tuple(
+                (str(r["task"]), str(r["object_type"]), _quaternion(r["q"]))
+                for r in data.get("rotation_reference", ())
+            ),
         )
+
+
+def _quaternion(values: list[float]) -> tuple[float, float, float, float]:
+    qx, qy, qz, qw = (float(v) for v in values)
+    return (qx, qy, qz, qw)
 
 
 def _saved_rotation(data: dict[str, Any]) -> str:

@@ -30,7 +30,13 @@ from tqdm import tqdm
 from schemas.params.transformer import TransformerParams
 from tptraj import io
 from tptraj.data import POSE, DemoSet
-from tptraj.geometry import quat_mean_grouped, quat_normalise, quat_positive_w, quat_to_matrix
+from tptraj.geometry import (
+    quat_mean_grouped,
+    quat_normalise,
+    quat_positive_w,
+    quat_sign_free_mean,
+    quat_to_matrix,
+)
 from tptraj.models.hull import DemoHull, HullBasis, fit_hull, hull_basis, project
 from tptraj.models.protocol import TrajectoryModel, register
 from tptraj.models.transformer.configuration import (
@@ -85,6 +91,49 @@ class Batch:
         )
 
 
+def rotation_references(
+    demos: DemoSet,
+) -> dict[tuple[str, str], tuple[float, float, float, float]]:
+    """Per (task, object type): the sign-free mean rotation of the known object orientations
+    in `demos`' recorded scenes (index.source_demo == demo_id: rotated copies would pull it
+    toward their turns)."""
+    index = demos.index
+    recorded = index.loc[index["demo_id"] == index["source_demo"], ["demo_id", "task"]]
+    scenes = demos.scenes.merge(recorded, on="demo_id", how="inner")
+    scenes = scenes[scenes["has_orientation"].to_numpy(bool)]
+    out = {}
+    for (task, object_type), rows in scenes.groupby(["task", "object_type"], sort=True):
+        qx, qy, qz, qw = quat_sign_free_mean(rows[POSE[3:]].to_numpy(np.float64))
+        out[(str(task), str(object_type))] = (float(qx), float(qy), float(qz), float(qw))
+    return out
+
+
+def aligned_scene_quaternions(
+    scenes: pd.DataFrame, index: pd.DataFrame, vocab: Vocabulary
+) -> np.ndarray:
+    """scenes' quaternions (R, 4), each signed toward its (task, object type)'s reference
+    (`Vocabulary.rotation_reference`). A rotated copy (index.source_demo ≠ demo_id, its
+    recorded demo in `index`) takes the sign its recorded demo's object takes, so a copy's token
+    is its demo's aligned token turned: continuous in the copy's angle, as the turn is."""
+    task_of = dict(zip(index["demo_id"], index["task"], strict=True))
+    source_of = dict(zip(index["demo_id"], index["source_demo"], strict=True))
+    q = scenes[POSE[3:]].to_numpy(np.float64)
+    ref = np.array(
+        [
+            vocab.reference_of(str(task_of[d]), str(o))
+            for d, o in zip(scenes["demo_id"], scenes["object_type"], strict=True)
+        ]
+    ).reshape(-1, 4)
+    flip = np.sum(q * ref, axis=1) < 0
+    keys = list(zip(scenes["demo_id"], scenes["individual"], strict=True))
+    own = dict(zip(keys, flip.tolist(), strict=True))
+    for i, (d, ind) in enumerate(keys):
+        src = source_of[d]
+        if src != d and (src, ind) in own:
+            flip[i] = own[(src, ind)]
+    return np.where(flip[:, None], -q, q)
+
+
 def vocabulary_of(train: DemoSet, object_rotation: str = "quaternion") -> Vocabulary:
     assert train.trajectories is not None
     t = train.trajectories.sort_values(["demo_id", "step"])
@@ -99,6 +148,7 @@ def vocabulary_of(train: DemoSet, object_rotation: str = "quaternion") -> Vocabu
         rate,
         {str(task): int(n) for task, n in steps.items()},
         object_rotation,
+        rotation_references(train) if object_rotation == "quaternion_aligned" else None,
     )
 
 
@@ -162,6 +212,8 @@ def encode(demos: DemoSet, vocab: Vocabulary) -> Batch:
     n_obj = int(slot.max()) + 1 if len(slot) else 1
     poses = np.zeros((n, n_obj, 7))
     poses[demo_row, slot] = scenes[POSE].to_numpy(np.float64)
+    if vocab.object_rotation == "quaternion_aligned":
+        poses[demo_row, slot, 3:] = aligned_scene_quaternions(scenes, index, vocab)
     known = np.zeros((n, n_obj), bool)
     known[demo_row, slot] = scenes["has_orientation"].to_numpy(bool)
     type_cols = np.zeros((n, n_obj), np.int64)
@@ -674,6 +726,10 @@ class TPTransformer(TrajectoryModel):
         normalised[..., :3] = self.stats_.forward_positions(arr[..., :3])
         normalised[..., 3:] /= np.linalg.norm(arr[..., 3:], axis=-1, keepdims=True) + 1e-300
         vocab = self.vocab_
+        if vocab.object_rotation == "quaternion_aligned":
+            ref = np.array([vocab.reference_of(task, str(o)) for o in object_types]).reshape(-1, 4)
+            away = np.sum(normalised[..., 3:] * ref, axis=-1, keepdims=True) < 0  # (N, O, 1)
+            normalised[..., 3:] = np.where(away, -normalised[..., 3:], normalised[..., 3:])
         cols = [vocab.type_column(o, f"object_types[{i}]") for i, o in enumerate(object_types)]
         task_cols = np.full(n, task_col, np.int64)
         mask = np.ones((n, n_obj), bool)
