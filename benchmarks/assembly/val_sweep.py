@@ -334,6 +334,8 @@ def main() -> None:
     up = str(params["scene"]["up_axis"])
     threads = int(params["train"]["threads"]) if args.threads is None else args.threads
     torch.set_num_threads(threads)
+    if args.keep is not None:
+        Path(args.keep).mkdir(parents=True, exist_ok=True)
     rows = []
     for seed in (int(s) for s in args.seeds.split(",")):
         run = HERE / params["benchmark"]["runs"] / str(seed) / "data" / "normalised"
@@ -366,7 +368,6 @@ def main() -> None:
             best = min(model.history_, key=lambda h: float(h["val_ade_mm"] or np.inf))
             predictions.append(model.predict(val.without_trajectories()))
             if args.keep is not None:
-                Path(args.keep).mkdir(parents=True, exist_ok=True)
                 path = Path(args.keep) / f"{seed}_member{member}.parquet"
                 write_table(predictions[-1], TrajectoryRow, path)
             scores = val_scores(predictions[-1], val)
