@@ -205,3 +205,51 @@ def test_warped_copies_keep_their_path_ends_and_order_and_the_recorded_demos_sta
         q = new[["qx", "qy", "qz", "qw"]].to_numpy()
         assert np.allclose(np.linalg.norm(q, axis=1), 1.0)
     pd.testing.assert_frame_equal(warped.scenes, out.scenes)
+
+
+def test_mixed_demos_interpolate_two_recorded_demos_of_one_task() -> None:
+    demos = aligned_demos(np.random.default_rng(6), {"a": 6, "b": 6})
+    out = augment_demos(demos, AugmentParams(copies=1), "y", np.random.default_rng(0))
+    mixed = _val_sweep().mixed(out, 4, 0.5, np.random.default_rng(2))
+    assert mixed.trajectories is not None and out.trajectories is not None
+    new = mixed.index.iloc[len(out.index) :]
+    assert len(new) == 8 and (new.groupby("task").size() == 4).all()
+    assert (new["source_demo"] == new["demo_id"]).all()  # a recorded demo for the hull
+    pd.testing.assert_frame_equal(mixed.index.iloc[: len(out.index)], out.index)
+    recorded = out.index[out.index["source_demo"] == out.index["demo_id"]]
+    trajs = {k: v.sort_values("step") for k, v in out.trajectories.groupby("demo_id")}
+    task_of = dict(zip(recorded["demo_id"], recorded["task"], strict=True))
+    for name, task in zip(new["demo_id"], new["task"], strict=True):
+        path = mixed.trajectories[mixed.trajectories["demo_id"] == name].sort_values("step")
+        xyz = path[XYZ].to_numpy()
+        # some pair i ≠ j of the task's recorded demos and one α ≥ 0.5 give every step
+        first = name.split("~mix")[0]
+        assert task_of[first] == task
+        fits = []
+        for other in (d for d, t in task_of.items() if t == task and d != first):
+            a, b = trajs[first][XYZ].to_numpy(), trajs[other][XYZ].to_numpy()
+            alpha = float(np.sum((xyz - b) * (a - b)) / np.sum((a - b) ** 2))
+            fits.append((np.abs(alpha * a + (1 - alpha) * b - xyz).max(), alpha))
+        err, alpha = min(fits)
+        assert err < 1e-12 and 0.5 <= alpha <= 1.0
+        q = path[["qx", "qy", "qz", "qw"]].to_numpy()
+        assert np.allclose(np.linalg.norm(q, axis=1), 1.0)
+        assert set(mixed.scenes.loc[mixed.scenes["demo_id"] == name, "individual"]) == set(
+            out.scenes.loc[out.scenes["demo_id"] == first, "individual"]
+        )
+
+
+def test_position_only_entries_hide_a_type_everywhere_or_in_one_task() -> None:
+    demos = aligned_demos(np.random.default_rng(7), {"a": 6, "b": 6})
+    sweep = _val_sweep()
+    types = sorted(demos.scenes["object_type"].unique())
+    task = dict(zip(demos.index["demo_id"], demos.index["task"], strict=True))
+    hide = types[0]
+    for entries, hidden_in in (([hide], {"a", "b"}), ([f"b/{hide}"], {"b"}), ([], set())):
+        out = sweep.without_orientation(demos, entries)
+        tasks = out.scenes["demo_id"].map(task)
+        hidden = (out.scenes["object_type"] == hide) & tasks.isin(hidden_in)
+        assert not out.scenes.loc[hidden, "has_orientation"].any()
+        assert (out.scenes.loc[hidden, ["qx", "qy", "qz", "qw"]].to_numpy() == [0, 0, 0, 1]).all()
+        kept = out.scenes[~hidden.to_numpy()]
+        pd.testing.assert_frame_equal(kept, demos.scenes[~hidden.to_numpy()])

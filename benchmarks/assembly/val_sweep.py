@@ -6,7 +6,8 @@ e.g. `... offset 9871,9872,9873 output=offset_from_mean aug.angle_max_deg=360`. 
 fields of the benchmark's TP-Transformer network (the `models.tp_transformer` entry, or
 `models.tp_transformer_ensemble.model`), or of `augment` with an `aug.` prefix, or
 `import.position_only_types=[bolt, nut]` (what `import_poses.assembly.position_only_types`
-does: those types' orientations become unknown), or `import.drop_objects=[action_0/bin1]`
+does: those types' orientations become unknown; an entry `action_0/bolt` hides the type in
+that sub-task only), or `import.drop_objects=[action_0/bin1]`
 (those `<task>/<individual>` objects leave the scenes, on top of the import's own
 `drop_objects`; the normalisation does not use scenes), or `import.start_token=true` (the
 gripper's step-0 pose, known before the robot moves, as one more scene object), or
@@ -14,7 +15,8 @@ gripper's step-0 pose, known before the robot moves, as one more scene object), 
 vary and its path moved by the ridge's answer, then rotated), or `shift.mm=30` (`shifted`: each
 rotated copy also moved by a horizontal offset ~ N(0, 30² mm²)), or `warp.steps=1.5`
 (`warped`: each copy's trajectory re-timed by a smooth monotone warp of about that many
-steps), or `canonical.frame=jig1`
+steps), or `mixup.per_task=30 mixup.beta=1` (`mixed`: that many mixes of two recorded
+train demos per sub-task, α ~ Beta(beta, beta), added unrotated), or `canonical.frame=jig1`
 (`in_object_heading`: every demo turned by minus that object's heading) or
 `canonical.orientation_frame=jig1` (only the gripper's quaternions turned so); values are
 YAML. Run from the project root after `dvc repro benchmarks/assembly/dvc.yaml` (it reads each seed's
@@ -70,9 +72,12 @@ XYZ, QUAT = ["x", "y", "z"], ["qx", "qy", "qz", "qw"]
 
 
 def without_orientation(demos: DemoSet, object_types: list[str]) -> DemoSet:
-    """`demos` with the orientation of every object of `object_types` unknown (identity)."""
+    """`demos` with the orientation of every object of `object_types` unknown (identity); an
+    entry "<task>/<type>" hides that type's orientation in that task only."""
     scenes = demos.scenes.copy()
-    hidden = scenes["object_type"].isin(object_types).to_numpy()
+    task = scenes[["demo_id"]].merge(demos.index[["demo_id", "task"]], on="demo_id", how="left")
+    in_task = task["task"].astype(str).to_numpy() + "/" + scenes["object_type"].astype(str)
+    hidden = (scenes["object_type"].isin(object_types) | in_task.isin(object_types)).to_numpy()
     scenes.loc[hidden, "has_orientation"] = False
     scenes.loc[hidden, QUAT] = (0.0, 0.0, 0.0, 1.0)
     return replace(demos, scenes=scenes)
@@ -220,6 +225,58 @@ def warped(demos: DemoSet, max_steps: float, rng: np.random.Generator) -> DemoSe
     return replace(demos, trajectories=out.sort_index())
 
 
+def mixed(demos: DemoSet, per_task: int, beta: float, rng: np.random.Generator) -> DemoSet:
+    """`demos` (the augmented train split) plus `per_task` mixed demos per sub-task, each
+    α·(recorded demo i) + (1 − α)·(recorded demo j) for a random pair i ≠ j of that sub-task's
+    recorded train demos and α ~ Beta(beta, beta): object positions and the trajectory's
+    positions interpolated per step, quaternions slerped (the phase alignment gives every demo
+    of a sub-task the same length, so step t of one is step t of the other). Mixup in the
+    recorded frame: new scenes laid out as the recorded ones are (the jig stays where it is),
+    with paths that follow a per-step linear model between the two, as the ridges assume.
+    Each counts as recorded (source_demo = itself) for the sign references and the hull, whose
+    affine span the mixes do not leave (up to the slerp)."""
+    assert demos.trajectories is not None
+    index = demos.index
+    recorded = index[index["source_demo"] == index["demo_id"]]
+    trajs = {str(k): v.sort_values("step") for k, v in demos.trajectories.groupby("demo_id")}
+    scenes = {str(k): v.sort_values("individual") for k, v in demos.scenes.groupby("demo_id")}
+    rows: list[dict[Any, Any]] = []
+    scene_parts, traj_parts = [], []
+    for _task, sub in recorded.groupby("task", sort=True):
+        ids = sub["demo_id"].astype(str).to_list()
+        for k in range(per_task):
+            i, j = rng.choice(len(ids), size=2, replace=False)
+            a = float(rng.beta(beta, beta))
+            if a < 0.5:  # the dominant demo first, so the slerp starts at its sign
+                i, j, a = j, i, 1.0 - a
+            di, dj = ids[i], ids[j]
+            si, sj = scenes[di], scenes[dj]
+            if si["individual"].to_list() != sj["individual"].to_list():
+                raise ValueError(f"mixed: {di} and {dj} hold different objects")
+            ti, tj = trajs[di], trajs[dj]
+            if len(ti) != len(tj):
+                raise ValueError(f"mixed: {di} has {len(ti)} steps, {dj} {len(tj)}")
+            name = f"{di}~mix{k:03d}"
+            scene = si.assign(demo_id=name)
+            scene[XYZ] = a * si[XYZ].to_numpy() + (1 - a) * sj[XYZ].to_numpy()
+            scene[QUAT] = quat_slerp(si[QUAT].to_numpy(), sj[QUAT].to_numpy(), 1 - a)
+            traj = ti.assign(demo_id=name)
+            traj[XYZ] = a * ti[XYZ].to_numpy() + (1 - a) * tj[XYZ].to_numpy()
+            traj[QUAT] = quat_slerp(ti[QUAT].to_numpy(), tj[QUAT].to_numpy(), 1 - a)
+            row = sub[sub["demo_id"] == di].iloc[0].to_dict()
+            rows.append({**row, "demo_id": name, "source": "augment", "source_demo": name})
+            scene_parts.append(scene)
+            traj_parts.append(traj)
+    return replace(
+        demos,
+        index=pd.concat(
+            [index, pd.DataFrame(rows).astype(index.dtypes.to_dict())], ignore_index=True
+        ),
+        scenes=pd.concat([demos.scenes, *scene_parts], ignore_index=True),
+        trajectories=pd.concat([demos.trajectories, *traj_parts], ignore_index=True),
+    )
+
+
 def in_object_heading(
     demos: DemoSet, individual: str, up_axis: str, orientation_only: bool = False
 ) -> DemoSet:
@@ -315,6 +372,8 @@ def main() -> None:
         "jitter.scale": 0.0,  # ridge_jittered's scale; 0: augment_demos alone
         "shift.mm": 0.0,  # shifted's sigma; 0: no translations
         "warp.steps": 0.0,  # warped's amplitude; 0: the copies keep their demo's timing
+        "mixup.per_task": 0,  # mixed's count per sub-task; 0: no mixed demos
+        "mixup.beta": 1.0,  # mixed's Beta(beta, beta) for α
         "canonical.frame": None,  # in_object_heading's object; None: the world frame
         "canonical.orientation_frame": None,  # the same for the gripper's orientation only
     }
@@ -353,6 +412,9 @@ def main() -> None:
             train = shifted(train, float(special["shift.mm"]), up, np.random.default_rng(1))
         if float(special["warp.steps"]) > 0:
             train = warped(train, float(special["warp.steps"]), np.random.default_rng(2))
+        if int(special["mixup.per_task"]) > 0:
+            beta = float(special["mixup.beta"])
+            train = mixed(train, int(special["mixup.per_task"]), beta, np.random.default_rng(3))
         val = normalised.split("val")
         if special["canonical.frame"] is not None:
             frame = str(special["canonical.frame"])
