@@ -31,6 +31,7 @@ from schemas.params.transformer import TransformerParams
 from tptraj import io
 from tptraj.data import POSE, DemoSet
 from tptraj.geometry import (
+    quat_hemisphere_of,
     quat_mean_grouped,
     quat_normalise,
     quat_positive_w,
@@ -728,8 +729,7 @@ class TPTransformer(TrajectoryModel):
         vocab = self.vocab_
         if vocab.object_rotation == "quaternion_aligned":
             ref = np.array([vocab.reference_of(task, str(o)) for o in object_types]).reshape(-1, 4)
-            away = np.sum(normalised[..., 3:] * ref, axis=-1, keepdims=True) < 0  # (N, O, 1)
-            normalised[..., 3:] = np.where(away, -normalised[..., 3:], normalised[..., 3:])
+            normalised[..., 3:] = quat_hemisphere_of(normalised[..., 3:], ref)  # ref (O, 4)
         cols = [vocab.type_column(o, f"object_types[{i}]") for i, o in enumerate(object_types)]
         task_cols = np.full(n, task_col, np.int64)
         mask = np.ones((n, n_obj), bool)
