@@ -453,7 +453,7 @@ def test_scene_noise_orientation_floor_is_zero_only_when_the_features_explain_it
     angles = yaw[:, None] * np.linspace(0.5, 1.0, 5)[None]
     quats = quat_about_axis(np.array([0.0, 0.0, 1.0]), angles)  # (12, 5, 4)
     flipped = np.where(rng.random((12, 5, 1)) < 0.5, -quats, quats)  # q and -q: one rotation
-    features = np.stack([yaw, np.ones(12)], axis=1)
+    features = yaw[:, None]  # (12, 1); the ridge fits its own intercept
     mean = noise.loo_orientation(flipped, features, None)
     assert mean > 0.05  # the headings differ and the mean cannot know them
     # a near-linear function of a feature: the leave-one-out ridge all but recovers it

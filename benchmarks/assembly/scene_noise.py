@@ -30,16 +30,18 @@ scene distance and the gripper's per-step NDQ between two demos, and leave-one-o
 *all other* demos of the sub-task as training data (20–28 demos, more than K = 15): the
 per-step mean quaternion, and a per-step linear (ridge) regression of the quaternion on every
 object's initial position and quaternion (sign-fixed, qw ≥ 0), best of λ = 1, 10, 100 (chosen
-on the same demos: optimistic). Measured 2026-12-14:
+on the same demos: optimistic). Measured 2026-12-14; since 2026-12-20 every ridge here is the
+benchmark ridge's estimator (`reference.ridge_fit`: unpenalised intercept; before, a penalised
+constant feature), which moved action_1's LOO ridge from 0.0417 and the test ridge from 0.0263:
 
 | task     | corr(scene, NDQ) | corr(bolt angle, NDQ) | LOO mean | LOO ridge (best λ) |
 |----------|------------------|-----------------------|----------|--------------------|
 | action_0 | 0.02             | -0.05                 | 0.0194   | 0.0202 (100)       |
-| action_1 | -0.02            | 0.76                  | 0.0568   | 0.0417 (1)         |
+| action_1 | -0.02            | 0.76                  | 0.0568   | 0.0427 (1)         |
 | action_2 | -0.02            | 0.11                  | 0.0132   | 0.0135 (100)       |
-| mean     |                  |                       | 0.0298   | 0.0251 (*)          |
+| mean     |                  |                       | 0.0298   | 0.0255 (*)         |
 
-(*) per-task best λ; one λ for all tasks gives at best 0.0271 (λ = 1). The object positions say
+(*) per-task best λ; one λ for all tasks gives at best 0.0275 (λ = 1). The object positions say
 nothing about the gripper's orientation; only in action_1 does the bolt's orientation (the
 grasp follows it) explain part of it.
 
@@ -53,16 +55,17 @@ demos' own per-step mean (an oracle: no scene-blind predictor does much better).
 | NDQ, mean ± std over seeds | validation | test            |
 |----------------------------|------------|-----------------|
 | train per-step mean        | 0.0419     | 0.0315 ± 0.0134 |
-| ridge, λ chosen on val     | 0.0277     | 0.0263 ± 0.0103 |
+| ridge, λ chosen on val     | 0.0277     | 0.0264 ± 0.0102 |
 | test demos' own mean       |            | 0.0224 ± 0.0072 |
 
 So a per-step linear model that reads the objects' orientations (the bolt's, in action_1) does
-reach the 0.026 bar open-loop at K = 15 (0.0263 rounds to it), with λ chosen on validation. The
+reach the 0.026 bar open-loop at K = 15 (0.0264 rounds to it), with λ chosen on validation. The
 benchmark's `ridge` / `ridge_select` regressed on positions only (0.031 / 0.032); since they
 regress the quaternion on the objects' poses (`orientation_features: poses`) they score 0.022.
-Our TP-Transformer's 0.046 is worse than the scene-blind mean: its yaw errors are 1.5-2x the mean's
-(error_anatomy-style split of the committed test predictions: 3.8° / 9.2° / 2.5° of yaw against
-the mean's 2.2° / 7.6° / 1.2°; tilt is < 1° for every model). The bar is a modelling problem,
+Our TP-Transformer's 0.046 then (0.021 since 2026-12-18: README) was worse than the
+scene-blind mean: its yaw errors were 1.5-2x the mean's (error_anatomy-style split of the
+committed test predictions: 3.8° / 9.2° / 2.5° of yaw against the mean's 2.2° / 7.6° / 1.2°;
+tilt is < 1° for every model). The bar is a modelling problem,
 not a data floor.
 """
 
@@ -76,7 +79,8 @@ import numpy as np
 import pandas as pd
 
 from tptraj import io
-from tptraj.geometry import ndq, quat_angle, quat_normalise, quat_positive_w
+from tptraj.geometry import ndq, quat_angle, quat_hemisphere_of, quat_normalise, quat_positive_w
+from tptraj.models.reference import ridge_fit
 
 # the objects each sub-task moves or places onto (the bin of action_1 is unreliable upstream)
 QUAT = ["qx", "qy", "qz", "qw"]
@@ -98,7 +102,17 @@ def pair_distances(trajectories: np.ndarray, scenes: np.ndarray) -> tuple[np.nda
 def aligned_per_step(quats: np.ndarray) -> np.ndarray:
     """quats (N, T, 4) with each step's sign agreeing with the first demo's at that step (a
     per-step regression target; not `quat_align_sequences`, which flips whole sequences)."""
-    return np.where(np.sum(quats * quats[:1], axis=-1, keepdims=True) < 0, -quats, quats)
+    return quat_hemisphere_of(quats, quats[:1])
+
+
+def ridge_predict(
+    features: np.ndarray, quats: np.ndarray, lam: float, new: np.ndarray
+) -> np.ndarray:
+    """The benchmark ridge's estimator (`reference.ridge_fit`, unpenalised intercept) of quats
+    (N, T, 4), aligned per step, on features (N, F), applied to new features (M, F) ->
+    normalised quaternions (M, T, 4)."""
+    x_mean, y_mean, w = ridge_fit(features, aligned_per_step(quats).reshape(len(quats), -1), lam)
+    return quat_normalise((y_mean + (new - x_mean) @ w).reshape(len(new), *quats.shape[1:]))
 
 
 def loo_orientation(quats: np.ndarray, features: np.ndarray, lam: float | None) -> float:
@@ -111,19 +125,9 @@ def loo_orientation(quats: np.ndarray, features: np.ndarray, lam: float | None) 
         if lam is None:
             pred = quat_normalise(quats[rest].mean(axis=0))
         else:
-            a, y = features[rest], quats[rest].reshape(len(rest), -1)
-            w = np.linalg.solve(a.T @ a + lam * np.eye(a.shape[1]), a.T @ y)
-            pred = quat_normalise((features[i] @ w).reshape(quats.shape[1:]))
+            pred = ridge_predict(features[rest], quats[rest], lam, features[i : i + 1])[0]
         scores.append(float(ndq(pred, quats[i]).mean()))
     return float(np.mean(scores))
-
-
-def ridge_orientation(features: np.ndarray, quats: np.ndarray, lam: float) -> np.ndarray:
-    """Per-step ridge of quats (N, T, 4), aligned per step, on features (N, F), penalty lam
-    (the last feature is the constant 1, penalised alike: λ ≤ 1000 barely moves it) -> weights
-    (F, T·4)."""
-    a, y = features, aligned_per_step(quats).reshape(len(quats), -1)
-    return np.linalg.solve(a.T @ a + lam * np.eye(a.shape[1]), a.T @ y)
 
 
 def split_orientation(
@@ -136,21 +140,17 @@ def split_orientation(
     (N, T, 4)). Returns the train per-step mean's NDQ on val and test, the ridge's (λ chosen on
     the val NDQ) on val and test, the chosen λ, and the test demos' own per-step mean on test."""
     (x, q), (xv, qv), (xt, qt) = train, val, test
-    mean = quat_normalise(ridge_orientation(np.ones((len(q), 1)), q, 0.0).reshape(q.shape[1:]))
-    on_val = {}
-    for lam in lambdas:
-        w = ridge_orientation(x, q, lam)
-        on_val[lam] = float(ndq(quat_normalise((xv @ w).reshape(qv.shape)), qv).mean())
+    mean = quat_normalise(aligned_per_step(q).mean(axis=0))
+    on_val = {lam: float(ndq(ridge_predict(x, q, lam, xv), qv).mean()) for lam in lambdas}
     best = min(on_val, key=lambda lam: on_val[lam])
-    w = ridge_orientation(x, q, best)
-    own = ridge_orientation(np.ones((len(qt), 1)), qt, 0.0)
+    own = quat_normalise(aligned_per_step(qt).mean(axis=0))
     return {
         "mean_val": float(ndq(mean, qv).mean()),
         "mean_test": float(ndq(mean, qt).mean()),
         "ridge_val": on_val[best],
-        "ridge_test": float(ndq(quat_normalise((xt @ w).reshape(qt.shape)), qt).mean()),
+        "ridge_test": float(ndq(ridge_predict(x, q, best, xt), qt).mean()),
         "lambda": best,
-        "own_mean_test": float(ndq(quat_normalise(own.reshape(qt.shape[1:])), qt).mean()),
+        "own_mean_test": float(ndq(own, qt).mean()),
     }
 
 
@@ -204,7 +204,6 @@ def main() -> None:
             [
                 np.concatenate(
                     [np.concatenate([xyz[(d, o)] / 100.0, quat[(d, o)]]) for o in individuals]
-                    + [np.ones(1)]
                 )
                 for d in rows["demo_id"]
             ]
