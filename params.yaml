@@ -53,12 +53,16 @@ align:
 normalise:
   fit_on: trajectories
 
-# Rotation augmentation about scene.up_axis (thesis §3.3.3), train split only.
+# Rotation augmentation about scene.up_axis (thesis §3.3.3), train split only. The thesis turns
+# by 0-359°; this lab's layout is not rotation-free (a fixed home pose, each object type in its
+# own region), so the range is chosen on the validation split (2026-12-20, TP-Transformer, best
+# val ADE mm / NDQ for training seeds 0 and 1): ±90° 31.9 / 34.4 mm (NDQ 0.165 / 0.166),
+# ±45° 33.6 / 35.3 (0.180 / 0.118), 0-360° 41.3 / 38.2 (0.241 / 0.176); ±135° 33.7 (seed 0).
 augment:
   method: rotation
   copies: 10
-  angle_min_deg: 0.0
-  angle_max_deg: 360.0
+  angle_min_deg: -90.0
+  angle_max_deg: 90.0
   pivot: random_step  # or start: copies keep the demo's start position
   gripper_orientation: rotate  # or keep: the gripper's quaternions are not turned
   seed: 0
