@@ -65,8 +65,7 @@ regress the quaternion on the objects' poses (`orientation_features: poses`) the
 Our TP-Transformer's 0.046 then (0.021 since 2026-12-18: README) was worse than the
 scene-blind mean: its yaw errors were 1.5-2x the mean's (error_anatomy-style split of the
 committed test predictions: 3.8° / 9.2° / 2.5° of yaw against the mean's 2.2° / 7.6° / 1.2°;
-tilt is < 1° for every model). The bar is a modelling problem,
-not a data floor.
+tilt is < 1° for every model). The bar is a modelling problem, not a data floor.
 """
 
 from __future__ import annotations
