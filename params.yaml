@@ -58,6 +58,10 @@ normalise:
 # own region), so the range is chosen on the validation split (2026-12-20, TP-Transformer, best
 # val ADE mm / NDQ for training seeds 0 and 1): ±90° 31.9 / 34.4 mm (NDQ 0.165 / 0.166),
 # ±45° 33.6 / 35.3 (0.180 / 0.118), 0-360° 41.3 / 38.2 (0.241 / 0.176); ±135° 33.7 (seed 0).
+# start_blend: every copy leaves from its demo's recorded start (the gripper's turn ramps up
+# over the first quarter of the steps), since this lab's demonstrator always starts at one home
+# pose (2026-12-20, the same probe at ±90°): 0.25 30.3 / 31.7 mm (NDQ 0.173 / 0.151), 0.1
+# 30.2 / 32.3 (0.186 / 0.176), 0.5 34.0 (seed 0), 0 (the rigid copy) 31.9 / 34.4.
 augment:
   method: rotation
   copies: 10
@@ -65,6 +69,7 @@ augment:
   angle_max_deg: 90.0
   pivot: random_step  # or start: copies keep the demo's start position
   gripper_orientation: rotate  # or keep: the gripper's quaternions are not turned
+  start_blend: 0.25
   seed: 0
 
 # Pose-level import (not in the default DAG; `python -m stages.import_poses`): a dataset whose

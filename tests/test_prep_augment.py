@@ -8,6 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from scipy import stats as sps
+from scipy.spatial.transform import Rotation
 
 from schemas.contract import validate_frame
 from schemas.demos import IndexRow, SceneRow, TrajectoryRow
@@ -155,7 +156,7 @@ def test_params_reject_an_empty_angle_range() -> None:
 
 
 def variant_and_thesis(
-    rng: np.random.Generator, copies: int, **variant: str
+    rng: np.random.Generator, copies: int, **variant: object
 ) -> tuple[DemoSet, DemoSet]:
     """The same demos augmented (±30° about y, same draws) with `variant` set, and without."""
     demos = train_demos(rng, {"a": 3})
@@ -200,3 +201,39 @@ def test_keep_gripper_orientation_moves_positions_but_not_the_gripper_quaternion
         assert np.abs(q1 - q0).max() < 1e-12  # the gripper's quaternions are the recorded ones
         assert np.abs(g1 - g0).max() > 1e-6  # while its positions moved
         assert abs(angle) > 1e-3 and ndq(q2[0], q0[0]) > 1e-4  # which the thesis copy turns
+
+
+def test_start_blend_leaves_from_the_recorded_start_and_turns_in_by_half_a_cosine(
+    rng: np.random.Generator,
+) -> None:
+    up = axis_vector("y")
+    blend, thesis = variant_and_thesis(rng, 20, start_blend=0.4)
+    fractions, angles = recover_draws(thesis, up)
+    blended, rigid = Arrays(blend), Arrays(thesis)
+    copies = blend.index[blend.index["source"] == "augment"]
+    n_inside = 0
+    for row, fraction, angle in zip(copies.itertuples(), fractions, angles, strict=True):
+        g0, q0, _ = blended(row.source_demo)
+        g1, q1, o1 = blended(row.demo_id)
+        g2, q2, o2 = rigid(row.demo_id)
+        assert np.allclose(o1, o2, atol=1e-12)  # the objects turn by the full angle
+        assert np.abs(g1[0] - g0[0]).max() < 1e-12 and ndq(q1[0], q0[0]) < 1e-12
+        last = len(g0) - 1
+        ramp_end = 0.4 * last
+        pivot = g0[round(fraction * last)]
+        for t in range(len(g0)):
+            share = 0.5 - 0.5 * np.cos(np.pi * min(t / ramp_end, 1.0))
+            turn = Rotation.from_rotvec(up * angle * share)
+            assert np.allclose(g1[t], turn.apply(g0[t] - pivot) + pivot, atol=1e-9)
+            expected_q = (turn * Rotation.from_quat(q0[t])).as_quat()  # scipy: x, y, z, w
+            assert ndq(q1[t], expected_q) < 1e-9
+            if t >= ramp_end:  # past the ramp: the thesis's rigid copy
+                assert np.allclose(g1[t], g2[t], atol=1e-9) and ndq(q1[t], q2[t]) < 1e-9
+            elif t > 0 and abs(angle) > 1e-2:
+                n_inside += np.abs(g1[t] - g2[t]).max() > 1e-6
+    assert n_inside > 0  # the ramp moved some points off the rigid copy
+
+
+def test_start_blend_is_a_fraction() -> None:
+    with pytest.raises(ValueError, match="start_blend"):
+        AugmentParams(start_blend=1.5)

@@ -78,6 +78,11 @@ class AugmentParams(ParamsSection):
     # but its orientation stays as recorded, for setups where the operator holds the tool in
     # a fixed world orientation whatever the objects' yaw (objects still rotate)
     gripper_orientation: Literal["rotate", "keep"] = "rotate"
+    # > 0: the gripper's turn ramps up (half a cosine) from 0 at step 0 to the scene's full
+    # angle at this fraction of the demo's steps, so every copy starts at its demo's recorded
+    # start pose (a home pose that never moves) and then follows the turned scene; 0: the
+    # thesis's rigid copy
+    start_blend: float = Field(default=0.0, ge=0, le=1)
     seed: int = Field(default=0, ge=0)
 
     @model_validator(mode="after")

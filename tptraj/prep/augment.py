@@ -8,7 +8,11 @@ gripper's position at step p:  x' = R (x − p) + p,  q' = q_R ⊗ q.  Orientati
 known (`has_orientation` false, identity quaternions) stay identity. With `pivot: start`, p
 is always step 0, so every copy starts where its demo started (a fixed home position).
 With `gripper_orientation: keep`, the gripper's quaternions are copied unrotated (its
-positions and the objects still turn).
+positions and the objects still turn). With `start_blend` f > 0, the gripper's angle at step t
+is θ·w(t), w rising as half a cosine from 0 at step 0 to 1 at step f·(T − 1) and 1 after it
+(same pivot): every copy starts at its demo's recorded start pose, as a demonstrator who
+always leaves from one home pose would, and reaches the turned objects; the objects turn by
+the full θ.
 
 Augmentation runs on the normalised data. Normalisation is isotropic (one scale for x, y,
 z), so it maps world space to normalised space by a similarity: a rotation about the
@@ -48,14 +52,15 @@ def rotate_about(
 def _copies(
     df: pd.DataFrame, ids: list[str], known: np.ndarray, pivots: FloatArray, q_rot: FloatArray
 ) -> pd.DataFrame:
-    """len(ids) rotated copies of a table `df` (R rows): pivots (C, 3), q_rot (C, 4); rows
-    whose orientation is known (R,) get rotated quaternions, the others keep theirs."""
+    """len(ids) rotated copies of a table `df` (R rows): pivots (C, 3), q_rot (C, 4) one turn
+    per copy or (C, R, 4) one per row; rows whose orientation is known (R,) get rotated
+    quaternions, the others keep theirs."""
     c = len(ids)
     pos, q = rotate_about(
         df[POSITION].to_numpy(np.float64)[None],
         df[QUAT].to_numpy(np.float64)[None],
         pivots[:, None],
-        q_rot[:, None],
+        q_rot if q_rot.ndim == 3 else q_rot[:, None],
     )
     assert q is not None
     q = np.where(known[None, :, None], q, df[QUAT].to_numpy(np.float64)[None])
@@ -64,6 +69,13 @@ def _copies(
     out[QUAT] = q.reshape(-1, 4)
     out["demo_id"] = np.repeat(np.asarray(ids, dtype=object), len(df))
     return out
+
+
+def start_ramp(steps: FloatArray, fraction: float) -> FloatArray:
+    """The gripper's share of a copy's turn at each step (T,), steps (T,) from 0: half a cosine
+    from 0 at step 0 to 1 at `fraction` of the last step, 1 after it."""
+    end = max(fraction * float(steps.max()), 1.0)  # at least one step: step 0 stays put
+    return 0.5 - 0.5 * np.cos(np.pi * np.clip(steps / end, 0.0, 1.0))
 
 
 def augment_demos(
@@ -92,11 +104,16 @@ def augment_demos(
         if params.pivot == "start":  # same draws (so the angles match), pivot at step 0
             draws = [(0, angle) for _, angle in draws]
         steps = np.array([d[0] for d in draws])
-        q_rot = quat_about_axis(up, np.array([d[1] for d in draws]))  # (C, 4)
+        angles = np.array([d[1] for d in draws])  # (C,)
+        q_rot = quat_about_axis(up, angles)  # (C, 4)
         pivots = traj[POSITION].to_numpy(np.float64)[steps]  # (C, 3)
         ids = [f"{demo_id}~aug{k:0{width}d}" for k in range(params.copies)]
         turn_gripper = bool(row["has_orientation"]) and params.gripper_orientation == "rotate"
-        traj_parts.append(_copies(traj, ids, np.full(len(traj), turn_gripper), pivots, q_rot))
+        q_gripper = q_rot
+        if params.start_blend > 0:
+            ramp = start_ramp(traj["step"].to_numpy(np.float64), params.start_blend)  # (T,)
+            q_gripper = quat_about_axis(up, angles[:, None] * ramp[None, :])  # (C, T, 4)
+        traj_parts.append(_copies(traj, ids, np.full(len(traj), turn_gripper), pivots, q_gripper))
         scene_parts.append(
             _copies(scene, ids, scene["has_orientation"].to_numpy(bool), pivots, q_rot)
         )
