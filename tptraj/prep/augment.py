@@ -52,15 +52,15 @@ def rotate_about(
 def _copies(
     df: pd.DataFrame, ids: list[str], known: np.ndarray, pivots: FloatArray, q_rot: FloatArray
 ) -> pd.DataFrame:
-    """len(ids) rotated copies of a table `df` (R rows): pivots (C, 3), q_rot (C, 4) one turn
-    per copy or (C, R, 4) one per row; rows whose orientation is known (R,) get rotated
+    """len(ids) rotated copies of a table `df` (R rows): pivots (C, 3), q_rot (C, 1, 4) one
+    turn per copy or (C, R, 4) one per row; rows whose orientation is known (R,) get rotated
     quaternions, the others keep theirs."""
     c = len(ids)
     pos, q = rotate_about(
         df[POSITION].to_numpy(np.float64)[None],
         df[QUAT].to_numpy(np.float64)[None],
         pivots[:, None],
-        q_rot if q_rot.ndim == 3 else q_rot[:, None],
+        q_rot,
     )
     assert q is not None
     q = np.where(known[None, :, None], q, df[QUAT].to_numpy(np.float64)[None])
@@ -109,13 +109,13 @@ def augment_demos(
         pivots = traj[POSITION].to_numpy(np.float64)[steps]  # (C, 3)
         ids = [f"{demo_id}~aug{k:0{width}d}" for k in range(params.copies)]
         turn_gripper = bool(row["has_orientation"]) and params.gripper_orientation == "rotate"
-        q_gripper = q_rot
+        q_gripper = q_rot[:, None]  # (C, 1, 4)
         if params.start_blend > 0:
             ramp = start_ramp(traj["step"].to_numpy(np.float64), params.start_blend)  # (T,)
             q_gripper = quat_about_axis(up, angles[:, None] * ramp[None, :])  # (C, T, 4)
         traj_parts.append(_copies(traj, ids, np.full(len(traj), turn_gripper), pivots, q_gripper))
         scene_parts.append(
-            _copies(scene, ids, scene["has_orientation"].to_numpy(bool), pivots, q_rot)
+            _copies(scene, ids, scene["has_orientation"].to_numpy(bool), pivots, q_rot[:, None])
         )
         copy_index = pd.DataFrame([row] * params.copies)
         copy_index["demo_id"] = ids
