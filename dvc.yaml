@@ -8,7 +8,12 @@ stages:
       - tptraj/geometry.py
       - tptraj/io.py
       - tptraj/opencv_json.py
-      - schemas
+      - schemas/__init__.py
+      - schemas/contract.py
+      - schemas/demos.py
+      - schemas/params/base.py
+      - schemas/params/simulate.py
+      - schemas/truth.py
     params:
       - simulate
       - scene.up_axis
@@ -30,7 +35,13 @@ stages:
       - tptraj/geometry.py
       - tptraj/io.py
       - tptraj/opencv_json.py
-      - schemas
+      - schemas/__init__.py
+      - schemas/contract.py
+      - schemas/demos.py
+      - schemas/markers.py
+      - schemas/params/base.py
+      - schemas/params/perception.py
+      - schemas/perception_reports.py
       - ${paths.raw}
     params:
       - triangulate
@@ -50,7 +61,14 @@ stages:
       - tptraj/geometry.py
       - tptraj/io.py
       - tptraj/opencv_json.py
-      - schemas
+      - schemas/__init__.py
+      - schemas/contract.py
+      - schemas/demos.py
+      - schemas/markers.py
+      - schemas/params/base.py
+      - schemas/params/perception.py
+      - schemas/perception_reports.py
+      - schemas/prep_reports.py
       - ${paths.markers}
       - ${paths.raw}
     params:
@@ -69,7 +87,12 @@ stages:
       - tptraj/prep/normalise.py
       - tptraj/data.py
       - tptraj/io.py
-      - schemas
+      - schemas/__init__.py
+      - schemas/contract.py
+      - schemas/demos.py
+      - schemas/params/base.py
+      - schemas/params/prep.py
+      - schemas/prep_reports.py
       - ${paths.demos}
       # perception's flagged demos; the filter treats a missing file as "none flagged"
       - ${paths.reports}/perception.json
@@ -91,7 +114,12 @@ stages:
       - tptraj/geometry.py
       - tptraj/data.py
       - tptraj/io.py
-      - schemas
+      - schemas/__init__.py
+      - schemas/contract.py
+      - schemas/demos.py
+      - schemas/params/base.py
+      - schemas/params/prep.py
+      - schemas/prep_reports.py
       - ${paths.filtered}
     params:
       - align
@@ -108,7 +136,12 @@ stages:
       - tptraj/prep/normalise.py
       - tptraj/data.py
       - tptraj/io.py
-      - schemas
+      - schemas/__init__.py
+      - schemas/contract.py
+      - schemas/demos.py
+      - schemas/params/base.py
+      - schemas/params/prep.py
+      - schemas/prep_reports.py
       - ${paths.aligned}
     params:
       - normalise
@@ -124,7 +157,12 @@ stages:
       - tptraj/geometry.py
       - tptraj/data.py
       - tptraj/io.py
-      - schemas
+      - schemas/__init__.py
+      - schemas/contract.py
+      - schemas/demos.py
+      - schemas/params/base.py
+      - schemas/params/prep.py
+      - schemas/prep_reports.py
       - ${paths.normalised}
     params:
       - augment
@@ -147,7 +185,15 @@ stages:
         - tptraj/data.py
         - tptraj/geometry.py
         - tptraj/io.py
-        - schemas
+        - schemas/__init__.py
+        - schemas/contract.py
+        - schemas/demos.py
+        - schemas/params/base.py
+        - schemas/params/baselines.py
+        - schemas/params/train.py
+        - schemas/params/transformer.py
+        - schemas/prep_reports.py
+        - schemas/runs.py
         - ${paths.normalised}
         - ${paths.augmented}
       params:
@@ -180,7 +226,16 @@ stages:
       - tptraj/data.py
       - tptraj/geometry.py
       - tptraj/io.py
-      - schemas
+      - schemas/__init__.py
+      - schemas/contract.py
+      - schemas/demos.py
+      - schemas/eval.py
+      - schemas/params/base.py
+      - schemas/params/baselines.py
+      - schemas/params/evaluate.py
+      - schemas/params/transformer.py
+      - schemas/prep_reports.py
+      - schemas/runs.py
       - ${paths.models}
       - ${paths.normalised}
       - ${paths.aligned}

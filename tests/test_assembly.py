@@ -12,8 +12,8 @@ import pytest
 
 from schemas.contract import validate_frame
 from schemas.demos import IndexRow, SceneRow, TrajectoryRow
-from schemas.params import SECTIONS
 from schemas.params.importer import AssemblyImportParams, ImportPosesParams
+from schemas.params.sections import SECTIONS
 from schemas.params.transformer import TransformerEnsembleParams
 from tptraj import io
 from tptraj.benchmark import (

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from schemas.params import SECTIONS
+from schemas.params.sections import SECTIONS
 from tptraj.io import read_params_file
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -164,3 +164,24 @@ def test_dvc_stages_list_the_code_they_run(dvc_file: Path) -> None:
         f"{dvc_file.relative_to(ROOT)}: stages run code they do not list (nor a folder of it) "
         f"in their deps, so a change there would not rerun them: {unlisted}"
     )
+
+
+@pytest.mark.parametrize("dvc_file", DVC_FILES, ids=lambda p: str(p.relative_to(ROOT)))
+def test_dvc_stages_list_only_the_schemas_they_import(dvc_file: Path) -> None:
+    """The other way round, for `schemas/`: a stage lists exactly the schema files it runs
+    (no folder), so changing one stage's params schema reruns only the stages that read it
+    (the assembly benchmark's 25 minutes are not spent on an unrelated schema)."""
+    params = read_params_file(dvc_file.parent / "params.yaml")
+    runs = str(params.get("benchmark", {}).get("runs", "runs"))
+    schemas_dir = ROOT / "schemas"
+    wrong: dict[str, dict[str, list[str]]] = {}
+    for name, body in _stage_bodies(yaml.safe_load(dvc_file.read_text())):
+        wdir_text = str(body.get("wdir", ".")).replace("${benchmark.runs}", runs)
+        wdir = dvc_file.parent / re.sub(r"\$\{item[^}]*\}", "0", wdir_text)
+        deps = {(wdir / d).resolve() for d in body.get("deps", []) if "${" not in d}
+        listed = {d for d in deps if d == schemas_dir or schemas_dir in d.parents}
+        runs_code = {f for f in _code_closure(str(body["cmd"]), wdir) if schemas_dir in f.parents}
+        extra = sorted(str(d.relative_to(ROOT)) for d in listed - runs_code)
+        if extra:
+            wrong[name] = {"listed but not imported (or a folder)": extra}
+    assert not wrong, f"{dvc_file.relative_to(ROOT)}: {wrong}"

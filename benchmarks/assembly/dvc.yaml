@@ -13,7 +13,19 @@ stages:
         - ../../tptraj/benchmark.py
         - ../../tptraj/geometry.py
         - ../../tptraj/io.py
-        - ../../schemas
+        - ../../schemas/__init__.py
+        - ../../schemas/contract.py
+        - ../../schemas/demos.py
+        - ../../schemas/params/base.py
+        - ../../schemas/params/benchmark.py
+        - ../../schemas/params/evaluate.py
+        - ../../schemas/params/importer.py
+        - ../../schemas/params/perception.py
+        - ../../schemas/params/prep.py
+        - ../../schemas/params/sections.py
+        - ../../schemas/params/simulate.py
+        - ../../schemas/params/train.py
+        - ../../schemas/params/transformer.py
       params: [benchmark, paths, scene, import_poses, filter, align, normalise, augment, train,
                evaluate, models]
       outs:
@@ -34,7 +46,12 @@ stages:
         - ../../../../tptraj/prep/normalise.py
         - ../../../../tptraj/geometry.py
         - ../../../../tptraj/io.py
-        - ../../../../schemas
+        - ../../../../schemas/__init__.py
+        - ../../../../schemas/contract.py
+        - ../../../../schemas/demos.py
+        - ../../../../schemas/params/base.py
+        - ../../../../schemas/params/importer.py
+        - ../../../../schemas/prep_reports.py
       params: [import_poses, paths.demos, paths.reports]
       outs:
         - ${paths.demos}
@@ -53,7 +70,12 @@ stages:
         - ../../../../tptraj/prep/normalise.py
         - ../../../../tptraj/data.py
         - ../../../../tptraj/io.py
-        - ../../../../schemas
+        - ../../../../schemas/__init__.py
+        - ../../../../schemas/contract.py
+        - ../../../../schemas/demos.py
+        - ../../../../schemas/params/base.py
+        - ../../../../schemas/params/prep.py
+        - ../../../../schemas/prep_reports.py
       params: [filter, paths.demos, paths.filtered, paths.reports]
       outs:
         - ${paths.filtered}
@@ -74,7 +96,12 @@ stages:
         - ../../../../tptraj/geometry.py
         - ../../../../tptraj/data.py
         - ../../../../tptraj/io.py
-        - ../../../../schemas
+        - ../../../../schemas/__init__.py
+        - ../../../../schemas/contract.py
+        - ../../../../schemas/demos.py
+        - ../../../../schemas/params/base.py
+        - ../../../../schemas/params/prep.py
+        - ../../../../schemas/prep_reports.py
       params: [align, paths.filtered, paths.aligned, paths.reports]
       outs:
         - ${paths.aligned}
@@ -92,7 +119,12 @@ stages:
         - ../../../../tptraj/prep/normalise.py
         - ../../../../tptraj/data.py
         - ../../../../tptraj/io.py
-        - ../../../../schemas
+        - ../../../../schemas/__init__.py
+        - ../../../../schemas/contract.py
+        - ../../../../schemas/demos.py
+        - ../../../../schemas/params/base.py
+        - ../../../../schemas/params/prep.py
+        - ../../../../schemas/prep_reports.py
       params: [normalise, paths.aligned, paths.normalised]
       outs:
         - ${paths.normalised}
@@ -111,7 +143,12 @@ stages:
         - ../../../../tptraj/geometry.py
         - ../../../../tptraj/data.py
         - ../../../../tptraj/io.py
-        - ../../../../schemas
+        - ../../../../schemas/__init__.py
+        - ../../../../schemas/contract.py
+        - ../../../../schemas/demos.py
+        - ../../../../schemas/params/base.py
+        - ../../../../schemas/params/prep.py
+        - ../../../../schemas/prep_reports.py
       params: [augment, scene, paths.normalised, paths.augmented]
       outs:
         - ${paths.augmented}
@@ -132,7 +169,15 @@ stages:
       - ../../../../tptraj/data.py
       - ../../../../tptraj/geometry.py
       - ../../../../tptraj/io.py
-      - ../../../../schemas
+      - ../../../../schemas/__init__.py
+      - ../../../../schemas/contract.py
+      - ../../../../schemas/demos.py
+      - ../../../../schemas/params/base.py
+      - ../../../../schemas/params/baselines.py
+      - ../../../../schemas/params/train.py
+      - ../../../../schemas/params/transformer.py
+      - ../../../../schemas/prep_reports.py
+      - ../../../../schemas/runs.py
     params:
       - train
       - models.${item.model}
@@ -166,7 +211,16 @@ stages:
         - ../../../../tptraj/data.py
         - ../../../../tptraj/geometry.py
         - ../../../../tptraj/io.py
-        - ../../../../schemas
+        - ../../../../schemas/__init__.py
+        - ../../../../schemas/contract.py
+        - ../../../../schemas/demos.py
+        - ../../../../schemas/eval.py
+        - ../../../../schemas/params/base.py
+        - ../../../../schemas/params/baselines.py
+        - ../../../../schemas/params/evaluate.py
+        - ../../../../schemas/params/transformer.py
+        - ../../../../schemas/prep_reports.py
+        - ../../../../schemas/runs.py
       params: [evaluate, models, paths.normalised, paths.aligned, paths.models, paths.eval]
       outs:
         - ${paths.eval}
@@ -186,7 +240,16 @@ stages:
         - ../../../../tptraj/data.py
         - ../../../../tptraj/geometry.py
         - ../../../../tptraj/io.py
-        - ../../../../schemas
+        - ../../../../schemas/__init__.py
+        - ../../../../schemas/contract.py
+        - ../../../../schemas/demos.py
+        - ../../../../schemas/params/base.py
+        - ../../../../schemas/params/baselines.py
+        - ../../../../schemas/params/benchmark.py
+        - ../../../../schemas/params/importer.py
+        - ../../../../schemas/params/transformer.py
+        - ../../../../schemas/prep_reports.py
+        - ../../../../schemas/runs.py
       params: [benchmark.models, import_poses.assembly, paths.demos, paths.models,
                paths.reports]
       outs:
@@ -202,7 +265,13 @@ stages:
       - ../../tptraj/importers.py
       - ../../tptraj/geometry.py
       - ../../tptraj/io.py
-      - ../../schemas
+      - ../../schemas/__init__.py
+      - ../../schemas/contract.py
+      - ../../schemas/demos.py
+      - ../../schemas/params/base.py
+      - ../../schemas/params/benchmark.py
+      - ../../schemas/params/importer.py
+      - ../../schemas/params/transformer.py
       - ../../${import_poses.source}/published_results.json
       - ../../${import_poses.source}/splits.json
     params: [benchmark, import_poses.source, paths.reports, models]

@@ -12,8 +12,8 @@ from pathlib import Path
 
 import yaml
 
-from schemas.params import SECTIONS
 from schemas.params.benchmark import BenchmarkParams
+from schemas.params.sections import SECTIONS
 from tptraj import io
 from tptraj.benchmark import seed_params
 

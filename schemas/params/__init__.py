@@ -1,32 +1,8 @@
-"""Params sections: one pydantic model per section of params.yaml (unknown keys are errors).
+"""Params sections: one pydantic model per section of params.yaml (unknown keys are errors),
+one module per stage (`prep`, `train`, ...); `sections.SECTIONS` maps every section name to
+its model.
 
-Each stage module lives in its own file here; `SECTIONS` maps section name -> model, so a
-whole params.yaml can be checked at once (tests do this for every shipped params file).
+This file imports nothing on purpose: a stage imports only its own section's module, so its
+dvc.yaml deps list only that schema file, and a change to another stage's params schema does
+not rerun it (tests/test_project_files.py checks every stage lists the code it runs).
 """
-
-from schemas.params.base import ParamsSection, PathsParams, SceneParams
-from schemas.params.benchmark import BenchmarkParams
-from schemas.params.evaluate import EvaluateParams
-from schemas.params.importer import ImportPosesParams
-from schemas.params.perception import FitPosesParams, TriangulateParams
-from schemas.params.prep import AlignParams, AugmentParams, FilterParams, NormaliseParams
-from schemas.params.simulate import SimulateParams
-from schemas.params.train import TrainParams
-
-SECTIONS: dict[str, type[ParamsSection]] = {
-    "paths": PathsParams,
-    "scene": SceneParams,
-    "simulate": SimulateParams,
-    "import_poses": ImportPosesParams,
-    "benchmark": BenchmarkParams,
-    "triangulate": TriangulateParams,
-    "fit_poses": FitPosesParams,
-    "filter": FilterParams,
-    "align": AlignParams,
-    "normalise": NormaliseParams,
-    "augment": AugmentParams,
-    "train": TrainParams,
-    "evaluate": EvaluateParams,
-}
-
-__all__ = ["SECTIONS", "ParamsSection", "PathsParams", "SceneParams"]
