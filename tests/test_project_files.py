@@ -140,22 +140,31 @@ def _stage_bodies(dvc: dict) -> list[tuple[str, dict]]:
     return [(name, stage.get("do", stage)) for name, stage in dvc["stages"].items()]
 
 
+def _stages_deps_and_code(dvc_file: Path) -> list[tuple[str, set[Path], set[Path]]]:
+    """Per stage of `dvc_file`: its name, its listed deps (resolved, `${...}` ones left out)
+    and the first-party files its command runs (`_code_closure`), wdir `${item}` taken as 0."""
+    params = read_params_file(dvc_file.parent / "params.yaml")
+    runs = str(params.get("benchmark", {}).get("runs", "runs"))
+    stages = []
+    for name, body in _stage_bodies(yaml.safe_load(dvc_file.read_text())):
+        wdir_text = str(body.get("wdir", ".")).replace("${benchmark.runs}", runs)
+        wdir = dvc_file.parent / re.sub(r"\$\{item[^}]*\}", "0", wdir_text)
+        assert "${" not in str(wdir), f"{dvc_file.name} stage {name}: wdir {wdir_text!r}"
+        deps = {(wdir / d).resolve() for d in body.get("deps", []) if "${" not in d}
+        stages.append((name, deps, _code_closure(str(body["cmd"]), wdir)))
+    return stages
+
+
 @pytest.mark.parametrize("dvc_file", DVC_FILES, ids=lambda p: str(p.relative_to(ROOT)))
 def test_dvc_stages_list_the_code_they_run(dvc_file: Path) -> None:
     """A stage reruns only when a listed dependency changes, so every first-party module its
     command imports (transitively) must be listed, itself or its directory: a stage that
     omits tptraj/io.py keeps a cached output after the writer changed."""
-    params = read_params_file(dvc_file.parent / "params.yaml")
-    runs = str(params.get("benchmark", {}).get("runs", "runs"))
     unlisted: dict[str, list[str]] = {}
-    for name, body in _stage_bodies(yaml.safe_load(dvc_file.read_text())):
-        wdir_text = str(body.get("wdir", ".")).replace("${benchmark.runs}", runs)
-        wdir = dvc_file.parent / re.sub(r"\$\{item[^}]*\}", "0", wdir_text)
-        assert "${" not in str(wdir), f"{dvc_file.name} stage {name}: wdir {wdir_text!r}"
-        deps = [(wdir / d).resolve() for d in body.get("deps", []) if "${" not in d]
+    for name, deps, code in _stages_deps_and_code(dvc_file):
         missing = sorted(
             str(f.relative_to(ROOT))
-            for f in _code_closure(str(body["cmd"]), wdir)
+            for f in code
             if not any(f == d or d in f.parents for d in deps)
         )
         if missing:
@@ -171,17 +180,13 @@ def test_dvc_stages_list_only_the_schemas_they_import(dvc_file: Path) -> None:
     """The other way round, for `schemas/`: a stage lists exactly the schema files it runs
     (no folder), so changing one stage's params schema reruns only the stages that read it
     (the assembly benchmark's 25 minutes are not spent on an unrelated schema)."""
-    params = read_params_file(dvc_file.parent / "params.yaml")
-    runs = str(params.get("benchmark", {}).get("runs", "runs"))
     schemas_dir = ROOT / "schemas"
-    wrong: dict[str, dict[str, list[str]]] = {}
-    for name, body in _stage_bodies(yaml.safe_load(dvc_file.read_text())):
-        wdir_text = str(body.get("wdir", ".")).replace("${benchmark.runs}", runs)
-        wdir = dvc_file.parent / re.sub(r"\$\{item[^}]*\}", "0", wdir_text)
-        deps = {(wdir / d).resolve() for d in body.get("deps", []) if "${" not in d}
+    extra: dict[str, list[str]] = {}
+    for name, deps, code in _stages_deps_and_code(dvc_file):
         listed = {d for d in deps if d == schemas_dir or schemas_dir in d.parents}
-        runs_code = {f for f in _code_closure(str(body["cmd"]), wdir) if schemas_dir in f.parents}
-        extra = sorted(str(d.relative_to(ROOT)) for d in listed - runs_code)
-        if extra:
-            wrong[name] = {"listed but not imported (or a folder)": extra}
-    assert not wrong, f"{dvc_file.relative_to(ROOT)}: {wrong}"
+        if listed - code:
+            extra[name] = sorted(str(d.relative_to(ROOT)) for d in listed - code)
+    assert not extra, (
+        f"{dvc_file.relative_to(ROOT)}: stages list schema files (or the folder) that they do "
+        f"not import, so a change there would rerun them for nothing: {extra}"
+    )
