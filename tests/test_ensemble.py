@@ -44,6 +44,44 @@ def test_the_ensemble_predicts_the_mean_of_its_members() -> None:
     pd.testing.assert_frame_equal(pred, ensemble_mean(alone), atol=1e-6, rtol=0)
 
 
+def test_members_with_their_own_overrides_and_the_quaternion_from_those_that_see() -> None:
+    train, val = normalised_sets(3, 2)
+    request = val.without_trajectories()
+    params = TransformerEnsembleParams.model_validate(
+        {
+            "members": 3,
+            "model": MEMBER,
+            "member_overrides": [{}, {"hidden_orientation_types": ["cup"]}],
+        }
+    )
+    model = TPTransformerEnsemble(params).fit(train, val, np.random.default_rng(3))
+    assert [m.config.hidden_orientation_types for m in model.members_] == [[], ["cup"], []]
+    assert [m.config.d_model for m in model.members_] == [MEMBER["d_model"]] * 3
+    alone = [m.predict(request) for m in model.members_]
+    pred = model.predict(request)
+    xyz, quat = ["x", "y", "z"], ["qx", "qy", "qz", "qw"]
+    np.testing.assert_allclose(
+        pred[xyz].to_numpy(), np.mean([a[xyz].to_numpy() for a in alone], axis=0), atol=1e-9
+    )
+    # the quaternion: members 0 and 2 only, the one without the cups' orientation left out
+    expected = ensemble_mean([alone[0], alone[2]])
+    np.testing.assert_allclose(pred[quat].to_numpy(), expected[quat].to_numpy(), atol=1e-6)
+    assert np.abs(pred[quat].to_numpy() - ensemble_mean(alone)[quat].to_numpy()).max() > 1e-4
+
+
+def test_member_overrides_are_checked_when_the_params_load() -> None:
+    with pytest.raises(ValueError, match=r"at most `members` \(2\) entries, got 3"):
+        TransformerEnsembleParams.model_validate(
+            {"members": 2, "model": MEMBER, "member_overrides": [{}, {}, {}]}
+        )
+    with pytest.raises(
+        ValueError, match=r"(?s)member_overrides\[1\]: .*d_modle.*Extra inputs are not permitted"
+    ):
+        TransformerEnsembleParams.model_validate(
+            {"members": 2, "model": MEMBER, "member_overrides": [{}, {"d_modle": 8}]}
+        )
+
+
 def test_ensemble_mean_averages_quaternions_across_the_double_cover() -> None:
     s, c = np.sin(np.pi / 8), np.cos(np.pi / 8)  # 45° about z
     rows = {"demo_id": ["a", "a"], "step": [0, 1], "t": [0.0, 0.08], "y": 0.0, "z": 0.0}

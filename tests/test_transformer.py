@@ -813,3 +813,46 @@ def test_select_epoch_chooses_the_epoch_on_the_projected_validation_prediction(t
     assert epochs == [1, 2, 3, 4]  # the projection is part of this training: not reused
     best = best_val_ade_mm(model)
     assert val_ade_mm(model.predict(request), val) == pytest.approx(best, rel=1e-4)
+
+
+# --- hidden orientations ----------------------------------------------------------------------
+
+
+def test_hidden_orientation_types_enter_as_unknown_orientations(tmp_path) -> None:
+    train, val = normalised_sets(3, 2)
+    model = tiny_model(max_epochs=1, hidden_orientation_types=["cup"])
+    model.fit(train, val, np.random.default_rng(0))
+    vocab = model.vocab_
+    assert vocab.hidden_orientation_types == ("cup",)
+    # the same tokens as scenes whose cups have no recorded orientation
+    unknown = val.scenes.copy()
+    unknown.loc[unknown["object_type"] == "cup", "has_orientation"] = False
+    seen_all = replace(vocab, hidden_orientation_types=())
+    hidden = encode(val, vocab).objects
+    assert torch.equal(
+        hidden, encode(DemoSet(val.index, unknown, None, val.stats), seen_all).objects
+    )
+    # only the cups' quaternion slots are zero: the other objects keep theirs
+    cup = hidden[..., 7 + vocab.object_types.index("cup")] == 1
+    block = hidden[..., 7 + vocab.object_types.index("block")] == 1
+    assert torch.all(hidden[..., 3:7][cup] == 0)
+    assert torch.all(hidden[..., 3:7][block].abs().sum(-1) > 0.5)
+    # the array fast path hides them too, and the saved model keeps the option
+    world = val.to_world().without_trajectories()
+    ids = list(world.index.loc[world.index["task"] == "pick", "demo_id"])
+    scenes = [world.scenes[world.scenes["demo_id"] == d] for d in ids]
+    poses = np.stack([s[POSE].to_numpy(np.float64) for s in scenes])
+    types = list(scenes[0]["object_type"])
+    turned = poses.copy()
+    turned[:, types.index("cup"), 3:] = [0.0, 0.0, 0.0, 1.0]  # another cup orientation
+    np.testing.assert_array_equal(
+        model.predict_arrays(poses, types, "pick"), model.predict_arrays(turned, types, "pick")
+    )
+    model.save(tmp_path / "m")
+    assert TPTransformer.load(tmp_path / "m").vocab_ == vocab
+    with pytest.raises(
+        ValueError, match=r"hidden_orientation_types: expected object types .*'mug'"
+    ):
+        tiny_model(max_epochs=1, hidden_orientation_types=["mug"]).fit(
+            train, val, np.random.default_rng(0)
+        )

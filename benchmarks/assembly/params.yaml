@@ -112,9 +112,13 @@ models:
   # better on each seed (footnote 41). The object quaternions enter signed toward their (task,
   # type)'s mean rotation (`object_rotation: quaternion_aligned`; the recorded signs are
   # arbitrary, and the bolt is often turned ~180°, where qw ≥ 0 jumps): 12.02 mm / NDQ 0.026
-  # against 12.19 / 0.032 on an AMD EPYC, NDQ better on each seed (footnote 43)
+  # against 12.19 / 0.032 on an AMD EPYC, NDQ better on each seed (footnote 43). The second
+  # member does not see the bolt's and nut's orientations, so the two err in different places
+  # (the gripper's quaternion comes from the first alone): 11.74 / 11.96 / 11.95 / 12.26 mm for
+  # four such pairs against 12.02 / 12.32 for two chosen pairs, the same training (footnote 47)
   tp_transformer_ensemble:
     members: 2
+    member_overrides: [{}, {hidden_orientation_types: [bolt, nut]}]
     model: {preset: default, max_epochs: 40, batch_size: 32, warmup_epochs: 2, patience: 40,
             output: offset_from_mean, d_model: 128, d_ff: 512, attention_dropout: 0.0,
             n_encoder_layers: 1, n_decoder_layers: 1, decoder_stride: 2,

@@ -125,6 +125,10 @@ class TransformerParams(ParamsSection):
     output: Literal["pose", "offset_from_mean"] = "pose"
     # None: the network's prediction as it is
     hull_projection: HullProjection | None = None
+    # object types whose orientation this network does not see: their tokens carry a zero
+    # orientation, as an unknown one does (the other models still get it). A member of an
+    # ensemble that sees less errs elsewhere than one that sees everything
+    hidden_orientation_types: list[str] = Field(default_factory=list)
     # --- optimisation (Adam; AdamW when weight_decay > 0) ---
     # weight w of the quaternion term in the loss, sqrt(‖Δp‖² + w²‖Δq‖²) with Δp in normalised
     # units: 1 is thesis eq. 3.8; larger values stop positions (≈ 0.1 per 10 mm at a 100 mm
@@ -173,8 +177,33 @@ class TransformerParams(ParamsSection):
 
 
 class TransformerEnsembleParams(ParamsSection):
-    """`models.tp_transformer_ensemble`: `members` TP-Transformers of one configuration that
-    differ only in their training seed (a deep ensemble); the prediction is their mean."""
+    """`models.tp_transformer_ensemble`: `members` TP-Transformers, each with its own training
+    seed (a deep ensemble); the prediction is their mean."""
 
     members: int = Field(default=3, ge=2)
     model: TransformerParams = TransformerParams()
+    # member k's configuration is `model` with member_overrides[k]'s keys replaced (members
+    # past the list: `model` as it is), e.g. [{}, {hidden_orientation_types: [bolt, nut]}]
+    member_overrides: list[dict[str, Any]] = Field(default_factory=list)
+
+    @model_validator(mode="after")
+    def _check_overrides(self) -> TransformerEnsembleParams:
+        if len(self.member_overrides) > self.members:
+            raise ValueError(
+                f"member_overrides: expected at most `members` ({self.members}) entries, "
+                f"got {len(self.member_overrides)}"
+            )
+        for k in range(len(self.member_overrides)):
+            self.member_params(k)  # a bad key or value fails here, not mid-training
+        return self
+
+    def member_params(self, k: int) -> TransformerParams:
+        """Member k's TP-Transformer configuration."""
+        if k >= len(self.member_overrides):
+            return self.model
+        try:
+            return TransformerParams.model_validate(
+                {**self.model.model_dump(), **self.member_overrides[k]}
+            )
+        except ValueError as err:
+            raise ValueError(f"member_overrides[{k}]: {err}") from err

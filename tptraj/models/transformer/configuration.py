@@ -20,6 +20,7 @@ cannot be confused with a real rotation (unit quaternions never vanish).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from typing import Any, get_args
 
@@ -55,6 +56,8 @@ class Vocabulary:
     object_rotation: str = "quaternion"
     # with "quaternion_aligned": ((task, object type, (qx, qy, qz, qw)), ...), sorted
     rotation_reference: tuple[tuple[str, str, tuple[float, float, float, float]], ...] = ()
+    # TransformerParams.hidden_orientation_types: their tokens' orientation stays zero
+    hidden_orientation_types: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if self.object_rotation not in OBJECT_ROTATIONS:
@@ -73,9 +76,16 @@ class Vocabulary:
         task_steps: dict[str, int] | None = None,
         object_rotation: str = "quaternion",
         rotation_reference: dict[tuple[str, str], tuple[float, float, float, float]] | None = None,
+        hidden_orientation_types: Sequence[str] = (),
     ) -> Vocabulary:
         if GRIPPER in object_types:
             raise ValueError(f"scenes.object_type: {GRIPPER!r} is reserved for the gripper token")
+        unseen = sorted(set(hidden_orientation_types) - set(object_types))
+        if unseen:
+            raise ValueError(
+                f"hidden_orientation_types: expected object types of the training scenes "
+                f"({sorted(set(object_types))}), got {unseen}"
+            )
         ordered = tuple(sorted(set(tasks)))
         steps = tuple((task_steps or {}).get(t, max_steps) for t in ordered)
         return cls(
@@ -88,6 +98,7 @@ class Vocabulary:
             rotation_reference=tuple(
                 (t, o, q) for (t, o), q in sorted((rotation_reference or {}).items())
             ),
+            hidden_orientation_types=tuple(sorted(set(hidden_orientation_types))),
         )
 
     def reference_of(self, task: str, object_type: str) -> tuple[float, float, float, float]:
@@ -97,6 +108,13 @@ class Vocabulary:
             if t == task and o == object_type:
                 return q
         return (0.0, 0.0, 0.0, 1.0)
+
+    @property
+    def hidden_type_columns(self) -> list[int]:
+        """Token columns of the types whose orientation the network does not see."""
+        return [
+            self.type_column(o, "hidden_orientation_types") for o in self.hidden_orientation_types
+        ]
 
     @property
     def rotation_matrix(self) -> bool:
@@ -145,6 +163,7 @@ class Vocabulary:
             "rotation_reference": [
                 {"task": t, "object_type": o, "q": list(q)} for t, o, q in self.rotation_reference
             ],
+            "hidden_orientation_types": list(self.hidden_orientation_types),
         }
 
     @classmethod
@@ -160,6 +179,7 @@ class Vocabulary:
                 (str(r["task"]), str(r["object_type"]), _quaternion(r["q"]))
                 for r in data.get("rotation_reference", ())
             ),
+            hidden_orientation_types=tuple(data.get("hidden_orientation_types", ())),
         )
 
 

@@ -135,7 +135,11 @@ def aligned_scene_quaternions(
     return np.where(flip[:, None], -q, q)
 
 
-def vocabulary_of(train: DemoSet, object_rotation: str = "quaternion") -> Vocabulary:
+def vocabulary_of(
+    train: DemoSet,
+    object_rotation: str = "quaternion",
+    hidden_orientation_types: Sequence[str] = (),
+) -> Vocabulary:
     assert train.trajectories is not None
     t = train.trajectories.sort_values(["demo_id", "step"])
     dt = np.diff(t["t"].to_numpy(np.float64))
@@ -150,6 +154,7 @@ def vocabulary_of(train: DemoSet, object_rotation: str = "quaternion") -> Vocabu
         {str(task): int(n) for task, n in steps.items()},
         object_rotation,
         rotation_references(train) if object_rotation == "quaternion_aligned" else None,
+        hidden_orientation_types,
     )
 
 
@@ -165,13 +170,15 @@ def object_tokens(
     zero. With `vocab.rotation_matrix` the q slot stays zero and R(q) fills the last 9.
 
     poses (N, O, 7) normalised [x, y, z, qx, qy, qz, qw]; known (N, O) bool — False zeroes
-    the quaternion slot (orientation unknown); type_cols (N, O) and task_cols (N,) int token
-    columns; mask (N, O) bool, True = a real object.
+    the quaternion slot (orientation unknown), as do `vocab.hidden_orientation_types`;
+    type_cols (N, O) and task_cols (N,) int token columns; mask (N, O) bool, True = a real
+    object.
     """
     tokens = np.zeros((*mask.shape, vocab.token_width), np.float32)
     demo, slot = np.nonzero(mask)
     tokens[demo, slot, :3] = poses[demo, slot, :3]
-    oriented = known[demo, slot]  # the others keep a zero orientation: unknown
+    seen = ~np.isin(type_cols[demo, slot], vocab.hidden_type_columns)
+    oriented = known[demo, slot] & seen  # the others keep a zero orientation: unknown
     demo_o, slot_o = demo[oriented], slot[oriented]
     if vocab.rotation_matrix:
         rot = quat_to_matrix(quat_normalise(poses[demo_o, slot_o, 3:7]))  # (n, 3, 3)
@@ -491,7 +498,7 @@ class TPTransformer(TrajectoryModel):
 
     def _fit(self, train: DemoSet, val: DemoSet | None, rng: np.random.Generator) -> None:
         p, ctx = self.config, self.fit_context
-        vocab = vocabulary_of(train, p.object_rotation)
+        vocab = vocabulary_of(train, p.object_rotation, p.hidden_orientation_types)
         cfg = NetworkConfig.from_params(p, vocab)
         data = encode(train, vocab)
         val_data = encode(val, vocab) if val is not None and len(val) else None
