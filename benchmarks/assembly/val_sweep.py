@@ -26,12 +26,13 @@ one JSON line per seed and appends a summary line to --log.
 
 `--members M` trains M models (training seeds 0..M-1) per data seed and scores their mean
 prediction (default: the entry's members, 1 for `tp_transformer`; the benchmark's ensemble
-draws its members' seeds from its own generator instead); `--first-member K` starts the
-members' training seeds at K, and `--keep DIR` writes each member's validation predictions
-there (`<seed>_member<k>.parquet`), so members of several runs can be averaged afterwards.
-`--threads N` overrides
-`train.threads` (two runs at 1 thread each share 2 cores; compare rows measured with the same
-thread count and CPU only).
+draws its members' seeds from its own generator instead); the k-th of them gets the entry's
+`member_overrides[k]` on top of the key=value overrides, and the gripper's quaternion is
+averaged over the members that see every object orientation, as in the ensemble;
+`--first-member K` starts the members' training seeds at K, and `--keep DIR` writes each
+member's validation predictions there (`<seed>_member<k>.parquet`), so members of several
+runs can be averaged afterwards. `--threads N` overrides `train.threads` (two runs at 1
+thread each share 2 cores; compare rows measured with the same thread count and CPU only).
 
 `val_sweep.log` holds this script's runs, one JSON line per experiment (some stopped once
 their first seeds had answered). The table of every experiment so far, these and the
@@ -361,8 +362,10 @@ def main() -> None:
     ap.add_argument("--log", default=str(HERE / "val_sweep.log"))
     args = ap.parse_args()
     params = yaml.safe_load((HERE / "params.yaml").read_text())
-    _, network, entry_members = transformer_entry(params["models"])
+    name, network, entry_members = transformer_entry(params["models"])
     entry, aug_entry = dict(network), dict(params["augment"])
+    # the ensemble's members k = 0, 1, ... get its member_overrides[k] on top of `model`
+    per_member = list(params["models"][name].get("member_overrides", []))
     n_members = entry_members if args.members is None else args.members
     # the keys that are neither model nor augment fields, with their defaults
     special: dict[str, Any] = {
@@ -388,7 +391,12 @@ def main() -> None:
     dropped = list(special["import.drop_objects"])
     start_token = bool(special["import.start_token"])
     jitter = float(special["jitter.scale"])
-    model_params = TransformerParams.model_validate(entry)
+    member_params = [
+        TransformerParams.model_validate(
+            {**entry, **(per_member[k] if k < len(per_member) else {})}
+        )
+        for k in range(n_members)
+    ]
     aug = AugmentParams.model_validate(aug_entry)
     up = str(params["scene"]["up_axis"])
     threads = int(params["train"]["threads"]) if args.threads is None else args.threads
@@ -424,9 +432,9 @@ def main() -> None:
             train, val = (in_object_heading(d, frame, up, True) for d in (train, val))
         started = time.perf_counter()
         predictions, members = [], []
-        # members differ only in their training seed
-        for member in range(args.first_member, args.first_member + n_members):
-            model = TPTransformer(model_params).fit(train, val, np.random.default_rng(member))
+        for k, member in enumerate(range(args.first_member, args.first_member + n_members)):
+            model = TPTransformer(member_params[k])
+            model.fit(train, val, np.random.default_rng(member))
             best = min(model.history_, key=lambda h: float(h["val_ade_mm"] or np.inf))
             predictions.append(model.predict(val.without_trajectories()))
             if args.keep is not None:
@@ -439,7 +447,9 @@ def main() -> None:
                     "best_epoch": best["epoch"],
                 }
             )
-        scores = val_scores(ensemble_mean(predictions), val)
+        # as tp_transformer_ensemble: the quaternion from the members that see every orientation
+        seeing = [k for k, p in enumerate(member_params) if not p.hidden_orientation_types]
+        scores = val_scores(ensemble_mean(predictions, seeing or None), val)
         rows.append(
             {
                 "seed": seed,
