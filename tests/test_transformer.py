@@ -5,12 +5,15 @@ The tiny synthetic tasks below also serve test_train_stage.py and the benchmark'
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 import torch
+from pydantic import ValidationError
 
 from schemas.params.transformer import TransformerParams
 from tptraj.data import POSE, DemoSet, trajectories_frame
@@ -409,10 +412,13 @@ def test_two_demos_are_overfit() -> None:
     assert per_demo.mean() == pytest.approx(best, rel=1e-3)  # world mm, like the metric
 
 
-def test_resume_after_interruption_gives_the_uninterrupted_weights(tmp_path, monkeypatch) -> None:
+@pytest.mark.parametrize("k", [1, 5])
+def test_resume_after_interruption_gives_the_uninterrupted_weights(
+    tmp_path, monkeypatch, k: int
+) -> None:
     train, val = normalised_sets(3, 2)
     n = 3
-    full = tiny_model(max_epochs=2 * n, dropout=0.1, patience=100)
+    full = tiny_model(max_epochs=2 * n, dropout=0.1, patience=100, average_best_epochs=k)
     full.fit(train, val, np.random.default_rng(7), FitContext(run_dir=tmp_path / "a"))
 
     class Interrupt(Exception):
@@ -424,10 +430,11 @@ def test_resume_after_interruption_gives_the_uninterrupted_weights(tmp_path, mon
 
     run = tmp_path / "b"
     with pytest.raises(Interrupt):
-        tiny_model(max_epochs=2 * n, dropout=0.1, patience=100).fit(
+        tiny_model(max_epochs=2 * n, dropout=0.1, patience=100, average_best_epochs=k).fit(
             train, val, np.random.default_rng(7), FitContext(run_dir=run, on_epoch_end=interrupt)
         )
-    resumed = tiny_model(max_epochs=2 * n, dropout=0.1, patience=100)
+    # k = 5 of 6 epochs keeps some from before the interruption: the checkpoint must hold them
+    resumed = tiny_model(max_epochs=2 * n, dropout=0.1, patience=100, average_best_epochs=k)
     epochs: list[int] = []
     resumed.fit(
         train, val, np.random.default_rng(7), FitContext(run_dir=run, on_epoch_end=epochs.append)
@@ -813,6 +820,45 @@ def test_select_epoch_chooses_the_epoch_on_the_projected_validation_prediction(t
     assert epochs == [1, 2, 3, 4]  # the projection is part of this training: not reused
     best = best_val_ade_mm(model)
     assert val_ade_mm(model.predict(request), val) == pytest.approx(best, rel=1e-4)
+
+
+def test_average_best_epochs_keeps_the_mean_of_the_k_best_epochs_weights(tmp_path) -> None:
+    from safetensors.torch import load_file
+
+    train, val = normalised_sets(3, 2)
+    n, k = 6, 3
+    per_epoch: list[dict[str, torch.Tensor]] = []
+
+    def record(run: Path) -> Callable[[int], None]:
+        # the checkpoint written every epoch holds that epoch's weights
+        def read(epoch: int) -> None:
+            tensors = load_file(str(run / "last.safetensors"))
+            per_epoch.append({a[6:]: v for a, v in tensors.items() if a.startswith("model.")})
+
+        return read
+
+    config = {"max_epochs": n, "patience": 100, "checkpoint_every": 1, "lr_schedule": "constant"}
+    averaged = tiny_model(**config, average_best_epochs=k)
+    averaged.fit(
+        train,
+        val,
+        np.random.default_rng(3),
+        FitContext(run_dir=tmp_path / "k", on_epoch_end=record(tmp_path / "k")),
+    )
+    scores = np.array([row["val_ade_mm"] for row in averaged.history_], dtype=float)
+    assert len(per_epoch) == n and len(set(scores.tolist())) == n  # no ties to break
+    best = np.argsort(scores, kind="stable")[:k]
+    w = weights(averaged)
+    for name, value in w.items():
+        expected = torch.stack([per_epoch[e][name] for e in best]).mean(0)
+        assert torch.allclose(value, expected, rtol=0, atol=1e-7), name
+    assert not torch.equal(w["head.weight"], per_epoch[best[0]]["head.weight"])
+    # k = 1 is the best epoch's weights, and averaging leaves the training itself alone
+    single = tiny_model(**config).fit(train, val, np.random.default_rng(3))
+    assert [row["val_ade_mm"] for row in single.history_] == scores.tolist()
+    assert all(torch.equal(v, per_epoch[best[0]][name]) for name, v in weights(single).items())
+    with pytest.raises(ValidationError, match="average_best_epochs"):
+        tiny_model(average_best_epochs=0)
 
 
 # --- hidden orientations ----------------------------------------------------------------------

@@ -115,13 +115,16 @@ models:
   # against 12.19 / 0.032 on an AMD EPYC, NDQ better on each seed (footnote 43). The second
   # member does not see the bolt's and nut's orientations, so the two err in different places
   # (the gripper's quaternion comes from the first alone): 11.74 / 11.96 / 11.95 / 12.26 mm for
-  # four such pairs against 12.02 / 12.32 for two chosen pairs, the same training (footnote 47)
+  # four such pairs against 12.02 / 12.32 for two chosen pairs, the same training (footnote 47).
+  # Each network keeps the mean of its 5 best epochs' weights: in a nested check (the epochs
+  # chosen on 6 validation demos, scored on the other 3) 12.15 mm against 12.32 for the best
+  # epoch alone (3 epochs: 12.18), at no training cost (footnote 49)
   tp_transformer_ensemble:
     members: 2
     member_overrides: [{}, {hidden_orientation_types: [bolt, nut]}]
     model: {preset: default, max_epochs: 40, batch_size: 32, warmup_epochs: 2, patience: 40,
             output: offset_from_mean, d_model: 128, d_ff: 512, attention_dropout: 0.0,
-            n_encoder_layers: 1, n_decoder_layers: 1, decoder_stride: 2,
+            n_encoder_layers: 1, n_decoder_layers: 1, decoder_stride: 2, average_best_epochs: 5,
             object_rotation: quaternion_aligned,
             hull_projection: {position_residual: 0.25, orientation_residual: 0.0,
                               quaternion_weight: 2.0, select_epoch: true}}

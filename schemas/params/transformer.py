@@ -149,6 +149,10 @@ class TransformerParams(ParamsSection):
     max_epochs: int = Field(default=int(_D["max_epochs"]), ge=1)
     # stop when validation ADE has not improved for this many epochs (the best weights are kept)
     patience: int = Field(default=int(_D["patience"]), ge=1)
+    # the network keeps the mean of the weights of the k epochs with the best validation score
+    # (1: the best epoch's). Picking one epoch on a few validation demos picks their noise too;
+    # the late epochs of a cosine schedule lie close enough together for their mean to work
+    average_best_epochs: int = Field(default=1, ge=1)
     checkpoint_every: int = Field(default=int(_D["checkpoint_every"]), ge=1)
     # wall-clock cap for benchmarks; None in the pipeline (a time limit is not reproducible)
     time_budget_s: float | None = Field(default=None, gt=0)

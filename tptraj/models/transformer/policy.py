@@ -388,6 +388,8 @@ class TrainState:
     best_score: float = math.inf
     best_epoch: int = 0
     bad_epochs: int = 0
+    # [score, epoch] of the weights kept for `average_best_epochs`, best first
+    kept: list[list[float]] = field(default_factory=list)
     elapsed_s: float = 0.0
     history: list[dict[str, float | None]] = field(default_factory=list)
 
@@ -422,16 +424,17 @@ def fingerprint(*parts: Any) -> str:
 def save_checkpoint(
     path: Path,
     net: TPTransformerNet,
-    best: dict[str, torch.Tensor],
+    kept: list[dict[str, torch.Tensor]],
     opt: torch.optim.Optimizer,
     shuffle: torch.Generator,
     state: TrainState,
     run_id: str,
 ) -> None:
-    """One atomic safetensors file: weights, best weights, Adam moments, RNG states; the
-    scalar state and optimizer hyperparameters as JSON in its metadata (no pickle)."""
+    """One atomic safetensors file: weights, the kept best weights, Adam moments, RNG states;
+    the scalar state and optimizer hyperparameters as JSON in its metadata (no pickle)."""
     tensors = {f"model.{k}": v.detach().clone() for k, v in net.state_dict().items()}
-    tensors |= {f"best.{k}": v.clone() for k, v in best.items()}
+    for rank, weights in enumerate(kept):
+        tensors |= {f"kept{rank}.{k}": v.clone() for k, v in weights.items()}
     opt_state = opt.state_dict()
     for i, slots in opt_state["state"].items():
         for name, value in slots.items():
@@ -449,14 +452,18 @@ def save_checkpoint(
 
 def load_checkpoint(
     path: Path, net: TPTransformerNet, opt: torch.optim.Optimizer, shuffle: torch.Generator
-) -> tuple[TrainState, dict[str, torch.Tensor]]:
+) -> tuple[TrainState, list[dict[str, torch.Tensor]]]:
     from safetensors import safe_open
 
     with safe_open(str(path), framework="pt") as f:
         meta = f.metadata()
     tensors = load_file(str(path))
     net.load_state_dict({k[6:]: v for k, v in tensors.items() if k.startswith("model.")})
-    best = {k[5:]: v for k, v in tensors.items() if k.startswith("best.")}
+    state = TrainState(**json.loads(meta["state"]))
+    kept = [
+        {k.split(".", 1)[1]: v for k, v in tensors.items() if k.startswith(f"kept{rank}.")}
+        for rank in range(len(state.kept))
+    ]
     slots: dict[int, dict[str, torch.Tensor]] = {}
     for key, value in tensors.items():
         if key.startswith("opt."):
@@ -465,7 +472,33 @@ def load_checkpoint(
     opt.load_state_dict({"state": slots, "param_groups": json.loads(meta["param_groups"])})
     torch.set_rng_state(tensors["rng.torch"])
     shuffle.set_state(tensors["rng.shuffle"])
-    return TrainState(**json.loads(meta["state"])), best
+    return state, kept
+
+
+def keep_best(
+    kept: list[dict[str, torch.Tensor]],
+    state: TrainState,
+    score: float,
+    net: TPTransformerNet,
+    k: int,
+) -> None:
+    """Insert this epoch's weights into the k best so far (`kept`, best first, ties to the
+    earlier epoch), in place."""
+    if not score < math.inf:  # nan or inf: never kept, as never best
+        return
+    rank = sum(1 for s, _ in state.kept if s <= score)
+    if rank >= k:
+        return
+    state.kept.insert(rank, [score, state.epoch])
+    kept.insert(rank, {n: v.detach().clone() for n, v in net.state_dict().items()})
+    del state.kept[k:], kept[k:]
+
+
+def mean_weights(kept: list[dict[str, torch.Tensor]]) -> dict[str, torch.Tensor]:
+    """The element-wise mean of state dicts (the first one itself when there is one)."""
+    if len(kept) == 1:
+        return kept[0]
+    return {n: torch.stack([w[n] for w in kept]).mean(0) for n in kept[0]}
 
 
 def checkpoint_run_id(path: Path) -> str | None:
@@ -534,7 +567,9 @@ class TPTransformer(TrajectoryModel):
             opt = opt_class(net.parameters(), lr=p.lr, weight_decay=p.weight_decay)
             shuffle = torch.Generator().manual_seed(seed ^ 0x5EED)
             state = TrainState()
-            best = {k: v.detach().clone() for k, v in net.state_dict().items()}
+            # the weights to keep if no epoch scores below infinity
+            initial = {k: v.detach().clone() for k, v in net.state_dict().items()}
+            kept: list[dict[str, torch.Tensor]] = []
             ckpt = None if ctx.run_dir is None else Path(ctx.run_dir) / "last.safetensors"
             if ckpt is not None:
                 Path(ctx.run_dir or ".").mkdir(parents=True, exist_ok=True)
@@ -549,7 +584,7 @@ class TPTransformer(TrajectoryModel):
                     ckpt.parent / "config.json",
                 )
                 if checkpoint_run_id(ckpt) == run_id:
-                    state, best = load_checkpoint(ckpt, net, opt, shuffle)
+                    state, kept = load_checkpoint(ckpt, net, opt, shuffle)
             self.resumed_s_ = state.elapsed_s
             if ctx.live is not None:  # a resumed run redraws its curves from the start
                 for row in state.history:
@@ -557,8 +592,8 @@ class TPTransformer(TrajectoryModel):
             self.vocab_ = vocab
             self.hull_ = None if hull is None else recorded_hull(train, data, vocab)
             self._inference_cache = {}
-            self._train_loop(net, opt, shuffle, state, best, data, val_data, scale, ckpt, run_id)
-            net.load_state_dict(best)
+            self._train_loop(net, opt, shuffle, state, kept, data, val_data, scale, ckpt, run_id)
+            net.load_state_dict(mean_weights(kept) if kept else initial)
         net.eval()
         self.net_, self.vocab_, self.history_ = net, vocab, state.history
         self._inference_cache = {}
@@ -569,7 +604,7 @@ class TPTransformer(TrajectoryModel):
         opt: torch.optim.Optimizer,
         shuffle: torch.Generator,
         state: TrainState,
-        best: dict[str, torch.Tensor],
+        kept: list[dict[str, torch.Tensor]],
         data: Batch,
         val_data: Batch | None,
         scale: float,
@@ -645,9 +680,9 @@ class TPTransformer(TrajectoryModel):
             assert score is not None
             if score < state.best_score:
                 state.best_score, state.best_epoch, state.bad_epochs = score, state.epoch, 0
-                best.update({k: v.detach().clone() for k, v in net.state_dict().items()})
             else:
                 state.bad_epochs += 1
+            keep_best(kept, state, score, net, p.average_best_epochs)
             state.elapsed_s = time.perf_counter() - started
             row["time_s"] = state.elapsed_s
             state.history.append(row)
@@ -657,7 +692,7 @@ class TPTransformer(TrajectoryModel):
             if ckpt is not None and (
                 state.epoch % p.checkpoint_every == 0 or stop or state.epoch == p.max_epochs
             ):
-                save_checkpoint(ckpt, net, best, opt, shuffle, state, run_id)
+                save_checkpoint(ckpt, net, kept, opt, shuffle, state, run_id)
             if ctx.live is not None:
                 self._log(ctx.live, row)
             bar.update(1)
