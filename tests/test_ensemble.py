@@ -14,7 +14,8 @@ from tptraj.models.protocol import FitContext
 from tptraj.models.transformer import TPTransformer
 
 torch.set_num_threads(1)
-MEMBER = {**TINY, "max_epochs": 3, "dropout": 0.1}
+EPOCHS = 3
+MEMBER = {**TINY, "max_epochs": EPOCHS, "dropout": 0.1}
 
 
 def ensemble(members: int = 2) -> TPTransformerEnsemble:
@@ -122,4 +123,86 @@ def test_an_interrupted_ensemble_resumes_in_the_member_it_was_training(tmp_path)
     )
     assert epochs == [3]  # member 0 was done, member 1 went on from its checkpoint
     assert sorted(p.name for p in run.iterdir()) == ["member_0", "member_1"]
+    pd.testing.assert_frame_equal(resumed.predict(request), full.predict(request), atol=0, rtol=0)
+
+
+class RecordingLive:
+    """A DVCLive stand-in that records what is logged, step by step."""
+
+    def __init__(self) -> None:
+        self.rows: list[tuple[str, float] | str] = []
+
+    def log_metric(self, name: str, value: float, **_: object) -> None:
+        self.rows.append((name, value))
+
+    def next_step(self) -> None:
+        self.rows.append("next_step")
+
+
+def mixed_ensemble(parallel: int, members: int = 3) -> TPTransformerEnsemble:
+    return TPTransformerEnsemble(
+        TransformerEnsembleParams.model_validate(
+            {
+                "members": members,
+                "model": {**MEMBER, "attention_dropout": 0.1},
+                "member_overrides": [{}, {"hidden_orientation_types": ["cup"]}],
+                "parallel_members": parallel,
+            }
+        )
+    )
+
+
+def test_members_trained_at_once_are_the_members_trained_one_after_the_other() -> None:
+    train, val = normalised_sets(3, 2)
+    request = val.without_trajectories()
+    live_one, live_all = RecordingLive(), RecordingLive()
+    one = mixed_ensemble(1).fit(train, val, np.random.default_rng(3), FitContext(live=live_one))
+    torch.set_num_threads(2)
+    try:
+        at_once = mixed_ensemble(3).fit(
+            train, val, np.random.default_rng(3), FitContext(live=live_all)
+        )
+        assert torch.get_num_threads() == 2  # restored after the members' one thread each
+    finally:
+        torch.set_num_threads(1)
+    # each member draws its own dropout masks: no thread's draws shift another's
+    for a, b in zip(one.members_, at_once.members_, strict=True):
+        for name, weight in a.net_.state_dict().items():
+            assert torch.equal(weight, b.net_.state_dict()[name]), name
+    pd.testing.assert_frame_equal(at_once.predict(request), one.predict(request), atol=0, rtol=0)
+    # the same curves, member after member
+    assert live_all.rows == live_one.rows
+    assert live_one.rows.count("next_step") == 3 * EPOCHS
+    names = [row[0] for row in live_one.rows if isinstance(row, tuple)]
+    assert names[0].startswith("member_0/") and names[-1].startswith("member_2/")
+
+
+def test_a_member_failing_stops_the_others_and_the_ensemble_resumes(tmp_path) -> None:
+    train, val = normalised_sets(3, 2)
+    request = val.without_trajectories()
+    full = mixed_ensemble(3).fit(train, val, np.random.default_rng(5))
+
+    class Interrupt(Exception):
+        pass
+
+    calls: list[int] = []
+
+    def interrupt(epoch: int) -> None:
+        calls.append(epoch)
+        if len(calls) == 2:
+            raise Interrupt
+
+    run = tmp_path / "run"
+    with pytest.raises(Interrupt):
+        mixed_ensemble(3).fit(
+            train, val, np.random.default_rng(5), FitContext(run_dir=run, on_epoch_end=interrupt)
+        )
+    assert torch.get_num_threads() == 1
+    # after the failure the other members stop at their next epoch's end, before the callback
+    assert len(calls) <= 3, calls
+    epochs: list[int] = []
+    resumed = mixed_ensemble(3).fit(
+        train, val, np.random.default_rng(5), FitContext(run_dir=run, on_epoch_end=epochs.append)
+    )
+    assert len(epochs) < 3 * EPOCHS  # the checkpointed epochs were not redone
     pd.testing.assert_frame_equal(resumed.predict(request), full.predict(request), atol=0, rtol=0)

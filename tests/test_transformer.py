@@ -222,7 +222,7 @@ def test_training_attention_without_its_dropout_equals_the_fused_kernel(monkeypa
     allowed[:, :, 0] = True  # every query keeps a key
     causal = torch.ones(7, 7, dtype=torch.bool).tril()[None].expand(3, -1, -1)
     fused = [attn.eval()(x, ctx, allowed), attn(x, x, causal), attn(x, ctx, None)]
-    monkeypatch.setattr(modeling, "dropout", lambda t, p, training: t)
+    monkeypatch.setattr(modeling, "dropout", lambda t, p, training, generator: t)
     attn.train()
     explicit = [attn(x, ctx, allowed), attn(x, x, causal), attn(x, ctx, None)]
     for a, b in zip(fused, explicit, strict=True):

@@ -189,6 +189,12 @@ class TransformerEnsembleParams(ParamsSection):
     # member k's configuration is `model` with member_overrides[k]'s keys replaced (members
     # past the list: `model` as it is), e.g. [{}, {hidden_orientation_types: [bolt, nut]}]
     member_overrides: list[dict[str, Any]] = Field(default_factory=list)
+    # members that train at once, each in its own thread with one torch intra-op thread (the
+    # process's count is restored afterwards). Small networks use a second intra-op thread
+    # poorly: on 2 cores three benchmark members train at once in the time that two take one
+    # after the other with 2 threads each. A member's weights depend on the intra-op thread
+    # count it trains with (1 when this is > 1, else `train.threads`), not on this number
+    parallel_members: int = Field(default=1, ge=1)
 
     @model_validator(mode="after")
     def _check_overrides(self) -> TransformerEnsembleParams:

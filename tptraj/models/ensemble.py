@@ -13,18 +13,28 @@ the mean cancels more; the gripper's quaternion then comes from the members that
 orientation only, since the others predict it worse (benchmarks/assembly/EXPERIMENTS.md ⁴⁷).
 
 Each member checkpoints in `<run_dir>/member_<k>/` (an interrupted ensemble resumes in the
-member it was training) and logs to the run's DVCLive as `member_<k>/<metric>`. The saved
+members it was training) and logs to the run's DVCLive as `member_<k>/<metric>`. The saved
 model is the ensemble's config and stats plus one ordinary TP-Transformer per member in
 `member_<k>/`.
+
+With `parallel_members` p > 1, p members train at once in threads, each with one intra-op
+thread (torch computes in the calling thread and releases the GIL inside its kernels, and
+each network draws its dropout masks from its own generator, so a member's weights do not
+depend on which others train beside it). Their curves reach DVCLive when all have finished,
+member after member, as one-at-a-time training logs them; `on_epoch_end` is called from the
+member's thread. When one member fails, the others stop at their next epoch's end.
 """
 
 from __future__ import annotations
 
+import threading
+from concurrent.futures import FIRST_EXCEPTION, ThreadPoolExecutor, wait
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
+import torch
 
 from schemas.params.transformer import TransformerEnsembleParams
 from tptraj.data import DemoSet
@@ -57,6 +67,10 @@ def ensemble_mean(
     return out
 
 
+class _Stopped(Exception):
+    """Raised in a member's thread at an epoch's end once another member has failed."""
+
+
 class _PrefixedLive:
     """The run's DVCLive seen by one member: its metrics get a `member_<k>/` prefix."""
 
@@ -80,19 +94,58 @@ class TPTransformerEnsemble(TrajectoryModel):
     config: TransformerEnsembleParams
 
     def _fit(self, train: DemoSet, val: DemoSet | None, rng: np.random.Generator) -> None:
-        ctx = self.fit_context
-        seeds = rng.integers(2**62, size=self.config.members)
-        self.members_: list[TPTransformer] = []
-        for k, seed in enumerate(seeds):
+        ctx, n = self.fit_context, self.config.members
+        seeds = rng.integers(2**62, size=n)
+        parallel = min(self.config.parallel_members, n)
+        stopping = threading.Event()
+
+        def on_epoch_end(epoch: int) -> None:
+            if stopping.is_set():
+                raise _Stopped
+            if ctx.on_epoch_end is not None:
+                ctx.on_epoch_end(epoch)
+
+        def fit_member(k: int) -> TPTransformer:
+            live = None if ctx.live is None or parallel > 1 else self._member_live(k)
             context = FitContext(
                 run_dir=None if ctx.run_dir is None else Path(ctx.run_dir) / f"member_{k}",
-                live=None if ctx.live is None else _PrefixedLive(ctx.live, f"member_{k}/"),
+                live=live,
                 progress=ctx.progress,
-                on_epoch_end=ctx.on_epoch_end,
+                on_epoch_end=on_epoch_end,
             )
             member = TPTransformer(self.config.member_params(k))
-            self.members_.append(member.fit(train, val, np.random.default_rng(seed), context))
+            return member.fit(train, val, np.random.default_rng(seeds[k]), context)
+
+        if parallel == 1:
+            self.members_: list[TPTransformer] = [fit_member(k) for k in range(n)]
+        else:
+            threads = torch.get_num_threads()
+            torch.set_num_threads(1)
+            try:
+                with ThreadPoolExecutor(parallel, thread_name_prefix=self.name) as pool:
+                    futures = [pool.submit(fit_member, k) for k in range(n)]
+                    try:
+                        wait(futures, return_when=FIRST_EXCEPTION)
+                    finally:  # a failed member, or an interrupt here: the others stop too
+                        failed = [f for f in futures if f.done() and f.exception() is not None]
+                        if failed or not all(f.done() for f in futures):
+                            stopping.set()
+                            for future in futures:
+                                future.cancel()
+                    error = failed[0].exception() if failed else None
+                    if error is not None:
+                        raise error
+                    self.members_ = [f.result() for f in futures]
+            finally:
+                torch.set_num_threads(threads)
+            if ctx.live is not None:
+                for k, member in enumerate(self.members_):
+                    for row in member.history_:
+                        TPTransformer._log(self._member_live(k), row)
         self.resumed_s_ = sum(m.resumed_s_ for m in self.members_)
+
+    def _member_live(self, k: int) -> _PrefixedLive:
+        return _PrefixedLive(self.fit_context.live, f"member_{k}/")
 
     def _predict(self, request: DemoSet) -> pd.DataFrame:
         seeing = [k for k, m in enumerate(self.members_) if not m.config.hidden_orientation_types]

@@ -48,10 +48,13 @@ def sinusoidal_encoding(n_steps: int, d_model: int) -> torch.Tensor:
     return pe
 
 
-def dropout(x: torch.Tensor, p: float, training: bool) -> torch.Tensor:
+def dropout(
+    x: torch.Tensor, p: float, training: bool, generator: torch.Generator | None = None
+) -> torch.Tensor:
     """Inverted dropout: each entry of x is zeroed with probability p (rounded to a multiple
-    of 2^-15) and the rest are scaled by 1 / (1 - p), as F.dropout does, from torch's default
-    generator (torch.manual_seed fixes the masks; checkpoints save its state).
+    of 2^-15) and the rest are scaled by 1 / (1 - p), as F.dropout does, with masks drawn from
+    `generator` (None: torch's default one). The network's own generator (`use_generator`)
+    lets several networks train at once in one process, each with its own masks.
 
     Why not F.dropout: torch's CPU bernoulli_ draws one random number per entry (~9 ns each)
     and took ~40 % of a training step of the benchmark's transformer on 2 cores (0.48 s per
@@ -60,7 +63,8 @@ def dropout(x: torch.Tensor, p: float, training: bool) -> torch.Tensor:
     if not training or p == 0.0:
         return x
     n = x.numel()
-    words = torch.empty(-(-n // 4), dtype=torch.int64, device=x.device).random_()  # [0, 2^63)
+    words = torch.empty(-(-n // 4), dtype=torch.int64, device=x.device)
+    words.random_(generator=generator)  # [0, 2^63)
     # four 16-bit lanes per word; the top lane's sign bit is always 0, so use 15 bits of each
     lanes = words.view(torch.int16)[:n].view(x.shape)
     cut = round(p * 32768)
@@ -75,9 +79,10 @@ class Dropout(nn.Module):
         super().__init__()
         assert 0.0 <= p < 1.0, f"dropout p must be in [0, 1), got {p}"
         self.p = p
+        self.generator: torch.Generator | None = None  # set by TPTransformerNet.use_generator
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return dropout(x, self.p, self.training)
+        return dropout(x, self.p, self.training, self.generator)
 
     def extra_repr(self) -> str:
         return f"p={self.p}"
@@ -94,6 +99,7 @@ class Attention(nn.Module):
         self.kv = nn.Linear(d_model, 2 * d_model)
         self.proj = nn.Linear(d_model, d_model)
         self.dropout = dropout
+        self.generator: torch.Generator | None = None  # set by TPTransformerNet.use_generator
 
     def forward(
         self, x: torch.Tensor, context: torch.Tensor, allowed: torch.Tensor | None
@@ -114,7 +120,8 @@ class Attention(nn.Module):
             scores = (q @ k.transpose(-2, -1)) * (1.0 / math.sqrt(d // h))  # (B, H, Tq, Tk)
             if mask is not None:
                 scores = scores.masked_fill(~mask, float("-inf"))
-            y = dropout(scores.softmax(dim=-1), self.dropout, True) @ v  # (B, H, Tq, Dh)
+            weights = dropout(scores.softmax(dim=-1), self.dropout, True, self.generator)
+            y = weights @ v  # (B, H, Tq, Dh)
         else:
             y = F.scaled_dot_product_attention(q, k, v, attn_mask=mask)
         return self.proj(y.transpose(1, 2).reshape(b, tq, d))  # (B, Tq, D)
@@ -209,6 +216,12 @@ class TPTransformerNet(nn.Module):
         memory, object_allowed = self.encode_scene(objects, object_mask)
         x, step_allowed = self.query_stream(queries, step_mask)
         return self.decode(x, step_allowed, memory, object_allowed, queries.shape[1], prior)
+
+    def use_generator(self, generator: torch.Generator | None) -> None:
+        """Draw every dropout mask from `generator` (None: torch's default generator)."""
+        for module in self.modules():
+            if isinstance(module, Dropout | Attention):
+                module.generator = generator
 
     @property
     def first_decoder_layer(self) -> DecoderLayer:

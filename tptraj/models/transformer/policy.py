@@ -14,6 +14,7 @@ import copy
 import hashlib
 import json
 import math
+import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -53,6 +54,10 @@ MICRO_BATCH = 64  # demos per forward/backward pass in training
 PRIOR_KEY = "output_prior"  # the mean-pose prior's name in weights.safetensors
 # DemoHull's arrays in weights.safetensors (with hull_projection)
 HULL_KEYS = ("hull_mean", "hull_deviations", "hull_with_orientation")
+# held while a network is initialised from torch's default generator, so that networks
+# trained at once in several threads (tp_transformer_ensemble's parallel_members) each get
+# the weights their own seed gives
+_DEFAULT_GENERATOR_LOCK = threading.Lock()
 # demos per forward pass at inference: small enough that a layer's activations stay in cache
 # (measured on 2 cores, d_model 64, 150 steps: 32 → 2,400 traj/s, 512 → 1,660 in float32;
 # bfloat16 peaks at 128, 3,500 traj/s)
@@ -426,11 +431,13 @@ def save_checkpoint(
     net: TPTransformerNet,
     kept: list[dict[str, torch.Tensor]],
     opt: torch.optim.Optimizer,
+    masks: torch.Generator,
     shuffle: torch.Generator,
     state: TrainState,
     run_id: str,
 ) -> None:
-    """One atomic safetensors file: weights, the kept best weights, Adam moments, RNG states;
+    """One atomic safetensors file: weights, the kept best weights, Adam moments, the dropout
+    and shuffle generators' states;
     the scalar state and optimizer hyperparameters as JSON in its metadata (no pickle)."""
     tensors = {f"model.{k}": v.detach().clone() for k, v in net.state_dict().items()}
     for rank, weights in enumerate(kept):
@@ -439,7 +446,7 @@ def save_checkpoint(
     for i, slots in opt_state["state"].items():
         for name, value in slots.items():
             tensors[f"opt.{i}.{name}"] = torch.as_tensor(value).clone()
-    tensors["rng.torch"] = torch.get_rng_state()
+    tensors["rng.dropout"] = masks.get_state()
     tensors["rng.shuffle"] = shuffle.get_state()
     meta = {
         "run_id": run_id,
@@ -451,7 +458,11 @@ def save_checkpoint(
 
 
 def load_checkpoint(
-    path: Path, net: TPTransformerNet, opt: torch.optim.Optimizer, shuffle: torch.Generator
+    path: Path,
+    net: TPTransformerNet,
+    opt: torch.optim.Optimizer,
+    masks: torch.Generator,
+    shuffle: torch.Generator,
 ) -> tuple[TrainState, list[dict[str, torch.Tensor]]]:
     from safetensors import safe_open
 
@@ -470,7 +481,7 @@ def load_checkpoint(
             _, i, name = key.split(".", 2)
             slots.setdefault(int(i), {})[name] = value
     opt.load_state_dict({"state": slots, "param_groups": json.loads(meta["param_groups"])})
-    torch.set_rng_state(tensors["rng.torch"])
+    masks.set_state(tensors["rng.dropout"])
     shuffle.set_state(tensors["rng.shuffle"])
     return state, kept
 
@@ -555,45 +566,51 @@ class TPTransformer(TrajectoryModel):
             *(() if val_data is None else (val_data.objects, val_data.targets)),
         )
         scale = self.stats_.scale
-        with torch.random.fork_rng(devices=[]):  # our seeds never leak into global state
+        # our seeds never leak into global state; the dropout masks continue the stream that
+        # initialised the weights, from the network's own generator
+        with _DEFAULT_GENERATOR_LOCK, torch.random.fork_rng(devices=[]):
             torch.manual_seed(seed)
             net = TPTransformerNet(cfg)
-            self.prior_ = None
-            if p.output == "offset_from_mean":  # start from the mean: a zero offset
-                self.prior_ = mean_prior(data, vocab)
-                torch.nn.init.zeros_(net.head.weight)
-                torch.nn.init.zeros_(net.head.bias)
-            opt_class = torch.optim.AdamW if p.weight_decay > 0 else torch.optim.Adam
-            opt = opt_class(net.parameters(), lr=p.lr, weight_decay=p.weight_decay)
-            shuffle = torch.Generator().manual_seed(seed ^ 0x5EED)
-            state = TrainState()
-            # the weights to keep if no epoch scores below infinity
-            initial = {k: v.detach().clone() for k, v in net.state_dict().items()}
-            kept: list[dict[str, torch.Tensor]] = []
-            ckpt = None if ctx.run_dir is None else Path(ctx.run_dir) / "last.safetensors"
-            if ckpt is not None:
-                Path(ctx.run_dir or ".").mkdir(parents=True, exist_ok=True)
-                io.write_json(
-                    {
-                        "model": self.name,
-                        "config": p.model_dump(mode="json"),
-                        "vocabulary": vocab.to_json(),
-                        "network": cfg.to_json(),
-                        "run_id": run_id,
-                    },
-                    ckpt.parent / "config.json",
-                )
-                if checkpoint_run_id(ckpt) == run_id:
-                    state, kept = load_checkpoint(ckpt, net, opt, shuffle)
-            self.resumed_s_ = state.elapsed_s
-            if ctx.live is not None:  # a resumed run redraws its curves from the start
-                for row in state.history:
-                    self._log(ctx.live, row)
-            self.vocab_ = vocab
-            self.hull_ = None if hull is None else recorded_hull(train, data, vocab)
-            self._inference_cache = {}
-            self._train_loop(net, opt, shuffle, state, kept, data, val_data, scale, ckpt, run_id)
-            net.load_state_dict(mean_weights(kept) if kept else initial)
+            masks = torch.Generator()
+            masks.set_state(torch.get_rng_state())
+        net.use_generator(masks)
+        self.prior_ = None
+        if p.output == "offset_from_mean":  # start from the mean: a zero offset
+            self.prior_ = mean_prior(data, vocab)
+            torch.nn.init.zeros_(net.head.weight)
+            torch.nn.init.zeros_(net.head.bias)
+        opt_class = torch.optim.AdamW if p.weight_decay > 0 else torch.optim.Adam
+        opt = opt_class(net.parameters(), lr=p.lr, weight_decay=p.weight_decay)
+        shuffle = torch.Generator().manual_seed(seed ^ 0x5EED)
+        state = TrainState()
+        # the weights to keep if no epoch scores below infinity
+        initial = {k: v.detach().clone() for k, v in net.state_dict().items()}
+        kept: list[dict[str, torch.Tensor]] = []
+        ckpt = None if ctx.run_dir is None else Path(ctx.run_dir) / "last.safetensors"
+        if ckpt is not None:
+            Path(ctx.run_dir or ".").mkdir(parents=True, exist_ok=True)
+            io.write_json(
+                {
+                    "model": self.name,
+                    "config": p.model_dump(mode="json"),
+                    "vocabulary": vocab.to_json(),
+                    "network": cfg.to_json(),
+                    "run_id": run_id,
+                },
+                ckpt.parent / "config.json",
+            )
+            if checkpoint_run_id(ckpt) == run_id:
+                state, kept = load_checkpoint(ckpt, net, opt, masks, shuffle)
+        self.resumed_s_ = state.elapsed_s
+        if ctx.live is not None:  # a resumed run redraws its curves from the start
+            for row in state.history:
+                self._log(ctx.live, row)
+        self.vocab_ = vocab
+        self.hull_ = None if hull is None else recorded_hull(train, data, vocab)
+        self._inference_cache = {}
+        self._train_loop(net, opt, masks, shuffle, state, kept, data, val_data, scale, ckpt, run_id)
+        net.load_state_dict(mean_weights(kept) if kept else initial)
+        net.use_generator(None)
         net.eval()
         self.net_, self.vocab_, self.history_ = net, vocab, state.history
         self._inference_cache = {}
@@ -602,6 +619,7 @@ class TPTransformer(TrajectoryModel):
         self,
         net: TPTransformerNet,
         opt: torch.optim.Optimizer,
+        masks: torch.Generator,
         shuffle: torch.Generator,
         state: TrainState,
         kept: list[dict[str, torch.Tensor]],
@@ -692,7 +710,7 @@ class TPTransformer(TrajectoryModel):
             if ckpt is not None and (
                 state.epoch % p.checkpoint_every == 0 or stop or state.epoch == p.max_epochs
             ):
-                save_checkpoint(ckpt, net, kept, opt, shuffle, state, run_id)
+                save_checkpoint(ckpt, net, kept, opt, masks, shuffle, state, run_id)
             if ctx.live is not None:
                 self._log(ctx.live, row)
             bar.update(1)
