@@ -118,10 +118,13 @@ models:
   # four such pairs against 12.02 / 12.32 for two chosen pairs, the same training (footnote 47).
   # Each network keeps the mean of its 5 best epochs' weights: in a nested check (the epochs
   # chosen on 6 validation demos, scored on the other 3) 12.15 mm against 12.32 for the best
-  # epoch alone (3 epochs: 12.18), at no training cost (footnote 49)
+  # epoch alone (3 epochs: 12.18), at no training cost (footnote 49). A third member (seeing
+  # every orientation) trains beside the other two, one thread each, in the time the pair took
+  # one after the other: in expectation a triple gains 0.07-0.08 mm on a pair (footnotes 48, 50)
   tp_transformer_ensemble:
-    members: 2
+    members: 3
     member_overrides: [{}, {hidden_orientation_types: [bolt, nut]}]
+    parallel_members: 3
     model: {preset: default, max_epochs: 40, batch_size: 32, warmup_epochs: 2, patience: 40,
             output: offset_from_mean, d_model: 128, d_ff: 512, attention_dropout: 0.0,
             n_encoder_layers: 1, n_decoder_layers: 1, decoder_stride: 2, average_best_epochs: 5,
