@@ -16,7 +16,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-import torch
 from dvclive import Live
 
 from schemas.params.base import PathsParams, SceneParams
@@ -45,7 +44,9 @@ def main(argv: list[str]) -> None:
     if len(train) == 0:
         raise ValueError(f"{source}/index.parquet: no demo has split 'train'")
 
-    torch.set_num_threads(params.threads)
+    torch = sys.modules.get("torch")  # imported by the torch models' modules only
+    if torch is not None:
+        torch.set_num_threads(params.threads)
     run_dir = Path(paths.models) / "checkpoints" / name
     with Live(str(Path(paths.dvclive) / name), dvcyaml=None, save_dvc_exp=False) as live:
         started = time.perf_counter()

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -11,9 +15,10 @@ from schemas.contract import validate_frame
 from schemas.demos import TrajectoryRow
 from tests.conftest import make_tiny_lab, normalised_splits
 from tests.test_transformer import TINY as TINY_NETWORK
+from tptraj.models import registry
 from tptraj.models.protocol import REGISTRY, NotFittedError, TrajectoryModel, get_model_class
 
-get_model_class("mean")  # imports every model module, filling REGISTRY
+registry.import_all()  # fills REGISTRY
 
 # small configs so the iterative models fit in a second; every other field keeps its default
 TINY_TRANSFORMER: dict[str, object] = {**TINY_NETWORK, "max_epochs": 3}
@@ -66,3 +71,26 @@ def test_contract(name: str, splits, tmp_path) -> None:
     loaded = REGISTRY[name].load(tmp_path / name)
     pd.testing.assert_frame_equal(loaded.predict(test), pred, atol=1e-9, rtol=0)
     assert not list(tmp_path.rglob("*.pkl")) and not list(tmp_path.rglob("*.pickle"))
+
+
+def test_registry_names_the_module_of_every_model() -> None:
+    ours = {name: cls for name, cls in REGISTRY.items() if cls.__module__.startswith("tptraj.")}
+    assert {name: cls.__module__ for name, cls in ours.items()} == registry.MODULES
+    assert get_model_class("ridge") is REGISTRY["ridge"]
+    with pytest.raises(KeyError, match=r"'tp_transformr' is not registered; known: \[.*'tpgmm'"):
+        get_model_class("tp_transformr")
+
+
+def test_a_baseline_stage_does_not_import_torch() -> None:
+    # a fresh interpreter: this one has imported torch already
+    code = (
+        "import sys\n"
+        "import stages.train\n"
+        "from tptraj.models.protocol import get_model_class\n"
+        "get_model_class('ridge_select'); get_model_class('tpgmm')\n"
+        "assert 'torch' not in sys.modules, 'torch imported'\n"
+        "get_model_class('tp_transformer_ensemble')\n"
+        "assert 'torch' in sys.modules\n"
+    )
+    root = Path(__file__).resolve().parents[1]
+    subprocess.run([sys.executable, "-c", code], cwd=root, check=True, timeout=120)

@@ -77,9 +77,16 @@ def _module_file(name: str, roots: list[Path]) -> Path | None:
 
 def _imported_names(path: Path, package: str) -> set[str]:
     """Dotted names `path` imports anywhere (also inside functions): for `from a import b`
-    both `a` and `a.b`, since b may be a submodule."""
+    both `a` and `a.b`, since b may be a submodule. In a module that calls
+    `importlib.import_module`, every string constant of the form `tptraj.x.y` counts too
+    (the model registry names its modules so)."""
     names: set[str] = set()
-    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+    source = path.read_text()
+    dynamic = "importlib.import_module" in source
+    for node in ast.walk(ast.parse(source, str(path))):
+        if dynamic and isinstance(node, ast.Constant) and isinstance(node.value, str):
+            if node.value.split(".")[0] in FIRST_PARTY and re.fullmatch(r"[\w.]+", node.value):
+                names.add(node.value)
         if isinstance(node, ast.Import):
             names.update(alias.name for alias in node.names)
         elif isinstance(node, ast.ImportFrom):

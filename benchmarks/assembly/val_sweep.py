@@ -56,7 +56,7 @@ import yaml
 
 from schemas import TrajectoryRow
 from schemas.params.prep import AugmentParams
-from schemas.params.transformer import TransformerParams
+from schemas.params.transformer import TransformerParams, member_config
 from tptraj.benchmark import transformer_entry
 from tptraj.cli import positive_int
 from tptraj.data import DemoSet, read_stats
@@ -391,12 +391,8 @@ def main() -> None:
     dropped = list(special["import.drop_objects"])
     start_token = bool(special["import.start_token"])
     jitter = float(special["jitter.scale"])
-    member_params = [
-        TransformerParams.model_validate(
-            {**entry, **(per_member[k] if k < len(per_member) else {})}
-        )
-        for k in range(n_members)
-    ]
+    model_params = TransformerParams.model_validate(entry)
+    member_params = [member_config(model_params, per_member, k) for k in range(n_members)]
     aug = AugmentParams.model_validate(aug_entry)
     up = str(params["scene"]["up_axis"])
     threads = int(params["train"]["threads"]) if args.threads is None else args.threads
@@ -449,7 +445,7 @@ def main() -> None:
             )
         # as tp_transformer_ensemble: the quaternion from the members that see every orientation
         seeing = [k for k, p in enumerate(member_params) if not p.hidden_orientation_types]
-        scores = val_scores(ensemble_mean(predictions, seeing or None), val)
+        scores = val_scores(ensemble_mean(predictions, seeing), val)
         rows.append(
             {
                 "seed": seed,

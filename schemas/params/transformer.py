@@ -209,11 +209,16 @@ class TransformerEnsembleParams(ParamsSection):
 
     def member_params(self, k: int) -> TransformerParams:
         """Member k's TP-Transformer configuration."""
-        if k >= len(self.member_overrides):
-            return self.model
-        try:
-            return TransformerParams.model_validate(
-                {**self.model.model_dump(), **self.member_overrides[k]}
-            )
-        except ValueError as err:
-            raise ValueError(f"member_overrides[{k}]: {err}") from err
+        return member_config(self.model, self.member_overrides, k)
+
+
+def member_config(
+    model: TransformerParams, member_overrides: list[dict[str, Any]], k: int
+) -> TransformerParams:
+    """`model` with member_overrides[k]'s keys replaced (`model` itself past the list)."""
+    if k >= len(member_overrides):
+        return model
+    try:
+        return TransformerParams.model_validate({**model.model_dump(), **member_overrides[k]})
+    except ValueError as err:
+        raise ValueError(f"member_overrides[{k}]: {err}") from err

@@ -41,6 +41,7 @@ from tptraj.data import DemoSet
 from tptraj.geometry import quat_mean_grouped
 from tptraj.models.protocol import FitContext, TrajectoryModel, register
 from tptraj.models.transformer import TPTransformer
+from tptraj.models.transformer.policy import log_history
 
 XYZ, QUAT = ["x", "y", "z"], ["qx", "qy", "qz", "qw"]
 
@@ -50,7 +51,7 @@ def ensemble_mean(
 ) -> pd.DataFrame:
     """The members' mean prediction (TrajectoryRow tables with the same rows in the same
     order): positions averaged, quaternions sign-aligned to the first member's, averaged and
-    renormalised; only over the members `orientation_from` lists (default: all)."""
+    renormalised; only over the members `orientation_from` lists (None or empty: all)."""
     first = predictions[0]
     for k, other in enumerate(predictions[1:], start=1):
         if not (
@@ -132,16 +133,14 @@ class TPTransformerEnsemble(TrajectoryModel):
                             stopping.set()
                             for future in futures:
                                 future.cancel()
-                    error = failed[0].exception() if failed else None
-                    if error is not None:
-                        raise error
+                    if failed:
+                        failed[0].result()  # re-raises the first failed member's exception
                     self.members_ = [f.result() for f in futures]
             finally:
                 torch.set_num_threads(threads)
             if ctx.live is not None:
                 for k, member in enumerate(self.members_):
-                    for row in member.history_:
-                        TPTransformer._log(self._member_live(k), row)
+                    log_history(self._member_live(k), member.history_)
         self.resumed_s_ = sum(m.resumed_s_ for m in self.members_)
 
     def _member_live(self, k: int) -> _PrefixedLive:
@@ -149,7 +148,7 @@ class TPTransformerEnsemble(TrajectoryModel):
 
     def _predict(self, request: DemoSet) -> pd.DataFrame:
         seeing = [k for k, m in enumerate(self.members_) if not m.config.hidden_orientation_types]
-        return ensemble_mean([m._predict(request) for m in self.members_], seeing or None)
+        return ensemble_mean([m._predict(request) for m in self.members_], seeing)
 
     def _save_state(self, directory: Path) -> None:
         for k, member in enumerate(self.members_):

@@ -13,6 +13,7 @@ Contract (scikit-learn style, design.md §5):
 
 from __future__ import annotations
 
+import importlib
 import json
 from abc import ABC, abstractmethod
 from collections.abc import Callable
@@ -181,10 +182,17 @@ def register(cls: type[TrajectoryModel]) -> type[TrajectoryModel]:
 
 
 def get_model_class(name: str) -> type[TrajectoryModel]:
-    import tptraj.models.registry  # noqa: F401  (imports every model module once)
+    """The registered class `name`, importing the module that defines it if need be."""
+    from tptraj.models import registry
 
     if name not in REGISTRY:
-        raise KeyError(f"model {name!r} is not registered; known: {sorted(REGISTRY)}")
+        if name in registry.MODULES:
+            importlib.import_module(registry.MODULES[name])
+        else:
+            registry.import_all()
+    if name not in REGISTRY:
+        known = sorted(set(REGISTRY) | set(registry.MODULES))
+        raise KeyError(f"model {name!r} is not registered; known: {known}")
     return REGISTRY[name]
 
 

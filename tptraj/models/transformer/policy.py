@@ -390,13 +390,20 @@ class TrainState:
     """Everything but tensors that a resumed run needs (stored as JSON)."""
 
     epoch: int = 0
-    best_score: float = math.inf
-    best_epoch: int = 0
     bad_epochs: int = 0
-    # [score, epoch] of the weights kept for `average_best_epochs`, best first
+    # [score, epoch] of the weights kept for `average_best_epochs`, best first (ties: the
+    # earlier epoch), so the first is the best epoch so far
     kept: list[list[float]] = field(default_factory=list)
     elapsed_s: float = 0.0
     history: list[dict[str, float | None]] = field(default_factory=list)
+
+    @property
+    def best_score(self) -> float:
+        return self.kept[0][0] if self.kept else math.inf
+
+    @property
+    def best_epoch(self) -> int:
+        return int(self.kept[0][1]) if self.kept else 0
 
 
 def _code_version() -> str:
@@ -437,8 +444,8 @@ def save_checkpoint(
     run_id: str,
 ) -> None:
     """One atomic safetensors file: weights, the kept best weights, Adam moments, the dropout
-    and shuffle generators' states;
-    the scalar state and optimizer hyperparameters as JSON in its metadata (no pickle)."""
+    and shuffle generators' states; the scalar state and optimizer hyperparameters as JSON in
+    its metadata (no pickle)."""
     tensors = {f"model.{k}": v.detach().clone() for k, v in net.state_dict().items()}
     for rank, weights in enumerate(kept):
         tensors |= {f"kept{rank}.{k}": v.clone() for k, v in weights.items()}
@@ -510,6 +517,16 @@ def mean_weights(kept: list[dict[str, torch.Tensor]]) -> dict[str, torch.Tensor]
     if len(kept) == 1:
         return kept[0]
     return {n: torch.stack([w[n] for w in kept]).mean(0) for n in kept[0]}
+
+
+def log_history(live: Any, rows: list[dict[str, float | None]]) -> None:
+    """Log training-history rows to DVCLive (or anything with its `log_metric` and
+    `next_step`), one step per row."""
+    for row in rows:
+        for key in ("train_loss", "val_ade_mm", "val_ndq", "lr"):
+            if row.get(key) is not None:
+                live.log_metric(key, row[key])
+        live.next_step()
 
 
 def checkpoint_run_id(path: Path) -> str | None:
@@ -603,8 +620,7 @@ class TPTransformer(TrajectoryModel):
                 state, kept = load_checkpoint(ckpt, net, opt, masks, shuffle)
         self.resumed_s_ = state.elapsed_s
         if ctx.live is not None:  # a resumed run redraws its curves from the start
-            for row in state.history:
-                self._log(ctx.live, row)
+            log_history(ctx.live, state.history)
         self.vocab_ = vocab
         self.hull_ = None if hull is None else recorded_hull(train, data, vocab)
         self._inference_cache = {}
@@ -696,10 +712,7 @@ class TPTransformer(TrajectoryModel):
                 row["val_ade_mm"] = ade * scale
             score = row["val_ade_mm"] if row["val_ade_mm"] is not None else total / n
             assert score is not None
-            if score < state.best_score:
-                state.best_score, state.best_epoch, state.bad_epochs = score, state.epoch, 0
-            else:
-                state.bad_epochs += 1
+            state.bad_epochs = 0 if score < state.best_score else state.bad_epochs + 1
             keep_best(kept, state, score, net, p.average_best_epochs)
             state.elapsed_s = time.perf_counter() - started
             row["time_s"] = state.elapsed_s
@@ -712,7 +725,7 @@ class TPTransformer(TrajectoryModel):
             ):
                 save_checkpoint(ckpt, net, kept, opt, masks, shuffle, state, run_id)
             if ctx.live is not None:
-                self._log(ctx.live, row)
+                log_history(ctx.live, [row])
             bar.update(1)
             bar.set_postfix(
                 loss=f"{total / n:.4f}",
@@ -722,13 +735,6 @@ class TPTransformer(TrajectoryModel):
             if ctx.on_epoch_end is not None:
                 ctx.on_epoch_end(state.epoch)
         bar.close()
-
-    @staticmethod
-    def _log(live: Any, row: dict[str, float | None]) -> None:
-        for key in ("train_loss", "val_ade_mm", "val_ndq", "lr"):
-            if row.get(key) is not None:
-                live.log_metric(key, row[key])
-        live.next_step()
 
     # --- inference and persistence ---------------------------------------------------------
 
