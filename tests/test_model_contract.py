@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import importlib
+import pkgutil
 import subprocess
 import sys
 from pathlib import Path
@@ -11,6 +13,7 @@ import pandas as pd
 import pytest
 import torch
 
+import tptraj.models
 from schemas.contract import validate_frame
 from schemas.demos import TrajectoryRow
 from tests.conftest import make_tiny_lab, normalised_splits
@@ -74,6 +77,10 @@ def test_contract(name: str, splits, tmp_path) -> None:
 
 
 def test_registry_names_the_module_of_every_model() -> None:
+    # every module of the package, not only those the registry names: a model whose module
+    # is missing from MODULES would otherwise go unseen
+    for info in pkgutil.walk_packages(tptraj.models.__path__, "tptraj.models."):
+        importlib.import_module(info.name)
     ours = {name: cls for name, cls in REGISTRY.items() if cls.__module__.startswith("tptraj.")}
     assert {name: cls.__module__ for name, cls in ours.items()} == registry.MODULES
     assert get_model_class("ridge") is REGISTRY["ridge"]
