@@ -97,6 +97,24 @@ def test_ensemble_mean_averages_quaternions_across_the_double_cover() -> None:
         ensemble_mean([a, b.iloc[::-1].reset_index(drop=True)])
 
 
+def test_ensemble_mean_takes_the_quaternion_from_the_members_hiding_no_orientation() -> None:
+    rows = {"demo_id": ["a"], "step": [0], "t": [0.0], "x": 0.0, "y": 0.0, "z": 0.0}
+    turns = [np.pi / 8, np.pi / 4, 3 * np.pi / 8]  # 45°, 90°, 135° about z
+    members = [
+        pd.DataFrame({**rows, "qx": 0.0, "qy": 0.0, "qz": np.sin(h), "qw": np.cos(h)})
+        for h in turns
+    ]
+    quat = ["qx", "qy", "qz", "qw"]
+    out = ensemble_mean(members, [(), (), ("bolt",)])
+    half = 3 * np.pi / 16  # 45° and 90° about z: 67.5° (all three: 90°)
+    np.testing.assert_allclose(out[quat].to_numpy(), [[0, 0, np.sin(half), np.cos(half)]])
+    # every member hides some orientation: the mean over all of them
+    hiding = ensemble_mean(members, [("bolt",)] * 3)
+    np.testing.assert_allclose(hiding[quat], ensemble_mean(members)[quat])
+    with pytest.raises(ValueError, match=r"one hidden_orientations entry per prediction \(3\)"):
+        ensemble_mean(members, [(), ()])
+
+
 def test_an_interrupted_ensemble_resumes_in_the_member_it_was_training(tmp_path) -> None:
     train, val = normalised_sets(3, 2)
     request = val.without_trajectories()

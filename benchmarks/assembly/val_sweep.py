@@ -443,9 +443,8 @@ def main() -> None:
                     "best_epoch": best["epoch"],
                 }
             )
-        # as tp_transformer_ensemble: the quaternion from the members that see every orientation
-        seeing = [k for k, p in enumerate(member_params) if not p.hidden_orientation_types]
-        scores = val_scores(ensemble_mean(predictions, seeing), val)
+        hidden = [p.hidden_orientation_types for p in member_params]
+        scores = val_scores(ensemble_mean(predictions, hidden), val)
         rows.append(
             {
                 "seed": seed,

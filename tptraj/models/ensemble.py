@@ -28,6 +28,7 @@ member's thread. When one member fails, the others stop at their next epoch's en
 from __future__ import annotations
 
 import threading
+from collections.abc import Sequence
 from concurrent.futures import FIRST_EXCEPTION, ThreadPoolExecutor, wait
 from pathlib import Path
 from typing import Any
@@ -47,11 +48,13 @@ XYZ, QUAT = ["x", "y", "z"], ["qx", "qy", "qz", "qw"]
 
 
 def ensemble_mean(
-    predictions: list[pd.DataFrame], orientation_from: list[int] | None = None
+    predictions: list[pd.DataFrame], hidden_orientations: Sequence[Sequence[str]] = ()
 ) -> pd.DataFrame:
     """The members' mean prediction (TrajectoryRow tables with the same rows in the same
     order): positions averaged, quaternions sign-aligned to the first member's, averaged and
-    renormalised; only over the members `orientation_from` lists (None or empty: all)."""
+    renormalised. hidden_orientations: each member's `hidden_orientation_types` (empty: every
+    member sees every orientation); the quaternion is the mean over the members that hide
+    none, or over all of them where every member hides some."""
     first = predictions[0]
     for k, other in enumerate(predictions[1:], start=1):
         if not (
@@ -61,7 +64,13 @@ def ensemble_mean(
             raise ValueError(f"ensemble_mean: prediction {k} has other rows than prediction 0")
     out = first.copy()
     out[XYZ] = np.mean([p[XYZ].to_numpy(np.float64) for p in predictions], axis=0)
-    oriented = [predictions[k] for k in (orientation_from or range(len(predictions)))]
+    if hidden_orientations and len(hidden_orientations) != len(predictions):
+        raise ValueError(
+            f"ensemble_mean: expected one hidden_orientations entry per prediction "
+            f"({len(predictions)}), got {len(hidden_orientations)}"
+        )
+    seeing = [k for k, hidden in enumerate(hidden_orientations) if not hidden]
+    oriented = [predictions[k] for k in (seeing or range(len(predictions)))]
     rows = len(out)  # each row's members form one group, the first member first
     quats = np.concatenate([p[QUAT].to_numpy(np.float64) for p in oriented])
     out[QUAT] = quat_mean_grouped(quats, np.tile(np.arange(rows), len(oriented)), rows)
@@ -147,8 +156,10 @@ class TPTransformerEnsemble(TrajectoryModel):
         return _PrefixedLive(self.fit_context.live, f"member_{k}/")
 
     def _predict(self, request: DemoSet) -> pd.DataFrame:
-        seeing = [k for k, m in enumerate(self.members_) if not m.config.hidden_orientation_types]
-        return ensemble_mean([m._predict(request) for m in self.members_], seeing)
+        return ensemble_mean(
+            [m._predict(request) for m in self.members_],
+            [m.config.hidden_orientation_types for m in self.members_],
+        )
 
     def _save_state(self, directory: Path) -> None:
         for k, member in enumerate(self.members_):
