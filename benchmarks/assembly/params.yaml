@@ -120,10 +120,14 @@ models:
   # chosen on 6 validation demos, scored on the other 3) 12.15 mm against 12.32 for the best
   # epoch alone (3 epochs: 12.18), at no training cost (footnote 49). A third member (seeing
   # every orientation) trains beside the other two, one thread each, in the time the pair took
-  # one after the other: in expectation a triple gains 0.07-0.08 mm on a pair (footnotes 48, 50)
+  # one after the other: in expectation a triple gains 0.07-0.08 mm on a pair (footnotes 48, 50).
+  # The third trains on targets whose positions are half-way to a cross-fitted ridge_select's
+  # path (`distill`, tptraj/models/distill.py), so it errs more like the ridge and less like the
+  # other two: 11.96 mm against 12.09 for a plain third member on an AMD EPYC with AVX-512,
+  # better on 4 seeds of 5; held out in a nested check 12.14 against 12.30 (footnotes 52, 53)
   tp_transformer_ensemble:
     members: 3
-    member_overrides: [{}, {hidden_orientation_types: [bolt, nut]}]
+    member_overrides: [{}, {hidden_orientation_types: [bolt, nut]}, {distill: {weight: 0.5}}]
     parallel_members: 3
     model: {preset: default, max_epochs: 40, batch_size: 32, warmup_epochs: 2, patience: 40,
             output: offset_from_mean, d_model: 128, d_ff: 512, attention_dropout: 0.0,

@@ -90,6 +90,19 @@ class HullProjection(ParamsSection):
     select_epoch: bool = False
 
 
+class Distillation(ParamsSection):
+    """`distill` of a TP-Transformer: the positions of its training targets are pulled toward
+    a teacher's path, (1 − weight)·recorded + weight·teacher, the quaternions kept
+    (tptraj/models/distill.py). The teacher is `ridge_select` with its default λ grid (objects
+    and λ chosen on the validation demos), cross-fitted: a recorded demo's teacher path is that
+    ridge refitted without the demo; a rotated copy's is its demo's path moved by the copy's
+    rigid motion (rigid copies only: no `start_blend`). For a member of an ensemble: the
+    distilled network errs more like the ridge, less like its plain siblings."""
+
+    teacher: Literal["ridge_select"] = "ridge_select"
+    weight: float = Field(gt=0, le=1)
+
+
 class TransformerParams(ParamsSection):
     """Architecture (thesis §3.4) and training loop of one TP-Transformer."""
 
@@ -129,6 +142,8 @@ class TransformerParams(ParamsSection):
     # orientation, as an unknown one does (the other models still get it). A member of an
     # ensemble that sees less errs elsewhere than one that sees everything
     hidden_orientation_types: list[str] = Field(default_factory=list)
+    # None: the network trains on the recorded (and augmented) trajectories as they are
+    distill: Distillation | None = None
     # --- optimisation (Adam; AdamW when weight_decay > 0) ---
     # weight w of the quaternion term in the loss, sqrt(‖Δp‖² + w²‖Δq‖²) with Δp in normalised
     # units: 1 is thesis eq. 3.8; larger values stop positions (≈ 0.1 per 10 mm at a 100 mm

@@ -39,6 +39,7 @@ from tptraj.geometry import (
     quat_sign_free_mean,
     quat_to_matrix,
 )
+from tptraj.models.distill import distilled
 from tptraj.models.hull import DemoHull, HullBasis, fit_hull, hull_basis, project
 from tptraj.models.protocol import TrajectoryModel, register
 from tptraj.models.transformer.configuration import (
@@ -559,6 +560,8 @@ class TPTransformer(TrajectoryModel):
 
     def _fit(self, train: DemoSet, val: DemoSet | None, rng: np.random.Generator) -> None:
         p, ctx = self.config, self.fit_context
+        if p.distill is not None:  # the new targets enter the run's fingerprint below
+            train = distilled(train, val, p.distill.weight)
         vocab = vocabulary_of(train, p.object_rotation, p.hidden_orientation_types)
         cfg = NetworkConfig.from_params(p, vocab)
         data = encode(train, vocab)
