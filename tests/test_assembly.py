@@ -395,7 +395,15 @@ def test_one_seed_end_to_end_in_a_temp_copy(tmp_path):
     params["models"] = {
         "mean": {},
         "ridge": {},
-        "tp_transformer": {"preset": "default", "max_epochs": 2, "d_model": 16, "d_ff": 32},
+        # distilled as the committed ensemble's third member is: the real rotated copies
+        # must pass the teacher's rigidity check
+        "tp_transformer": {
+            "preset": "default",
+            "max_epochs": 2,
+            "d_model": 16,
+            "d_ff": 32,
+            "distill": {"weight": 0.5},
+        },
     }
     params["import_poses"]["source"] = str(DATASET)
     params["augment"]["copies"] = 1
