@@ -505,6 +505,19 @@ def test_k_sweep_marks_rows_whose_transformer_settings_differ_from_the_committed
     pair = {"tp_transformer_ensemble": {"members": 2, "model": {**entry, "max_epochs": 58}}}
     paired = {"meta": {**committed["meta"], "models": pair}, "models": committed["models"]}
     rows = [(1, run(1, max_epochs=320, patience=320)), (2, run(2, d_model=64)), (5, earlier)]
+
+    # ensembles that differ only in their members' overrides (a row run before a member was
+    # distilled, against the committed run with it)
+    def ensemble(overrides: list[dict]) -> dict:
+        trio = {"members": 3, "model": entry, "member_overrides": overrides}
+        models = {"tp_transformer_ensemble": trio}
+        return {"meta": {**committed["meta"], "models": models}, "models": committed["models"]}
+
+    mixed = [{}, {"hidden_orientation_types": ["bolt"]}]
+    rendered = sweep.render(
+        [(1, ensemble(mixed)), (15, ensemble([*mixed, {"distill": {"weight": 0.5}}]))], 40
+    )
+    assert f"| differ: member_overrides={mixed} |" in rendered
     text = sweep.render([*rows, (10, paired), (15, run(15))], 40)
     table = {line.split(" | ")[0].lstrip("| "): line for line in text.splitlines() if "|" in line}
     assert table["1"].endswith("| same |")  # the epochs are what the sweep scales

@@ -96,14 +96,17 @@ def on_seeds(results: dict, seeds: list[int]) -> dict:
 
 def transformer_settings(results: dict) -> dict | None:
     """The run's TP-Transformer settings without the keys the sweep scales per K: its network's
-    fields, its entry name and members (None: a run from before make_results.py recorded the
-    models' params)."""
+    fields, its entry name and members, and an ensemble's other keys (`member_overrides`,
+    `parallel_members`; None: a run from before make_results.py recorded the models' params)."""
     models = copy.deepcopy(results["meta"].get("models"))
     if models is None:
         return None
     name, entry, members = transformer_entry(models)
     settings = {k: v for k, v in entry.items() if k not in EPOCH_KEYS}
-    return {**settings, "entry": name, "members": members}
+    ensemble = {k: v for k, v in models[name].items() if k not in ("model", "members")}
+    if name == "tp_transformer":
+        ensemble = {}  # its entry is the network itself, already in `settings`
+    return {**settings, **ensemble, "entry": name, "members": members}
 
 
 def settings_note(settings: dict | None, reference: dict | None) -> str:
