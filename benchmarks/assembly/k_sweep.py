@@ -103,9 +103,12 @@ def transformer_settings(results: dict) -> dict | None:
         return None
     name, entry, members = transformer_entry(models)
     settings = {k: v for k, v in entry.items() if k not in EPOCH_KEYS}
-    ensemble = {k: v for k, v in models[name].items() if k not in ("model", "members")}
-    if name == "tp_transformer":
-        ensemble = {}  # its entry is the network itself, already in `settings`
+    # a single network's entry is the network itself, already in `settings`
+    ensemble = (
+        {}
+        if name == "tp_transformer"
+        else {k: v for k, v in models[name].items() if k not in ("model", "members")}
+    )
     return {**settings, **ensemble, "entry": name, "members": members}
 
 
