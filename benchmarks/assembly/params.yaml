@@ -124,11 +124,15 @@ models:
   # The third trains on targets whose positions are half-way to a cross-fitted ridge_select's
   # path (`distill`, tptraj/models/distill.py), so it errs more like the ridge and less like the
   # other two: 11.96 mm against 12.09 for a plain third member on an AMD EPYC with AVX-512,
-  # better on 4 seeds of 5; held out in a nested check 12.14 against 12.30 (footnotes 52, 53)
+  # better on 4 seeds of 5; held out in a nested check 12.14 against 12.30 (footnotes 52, 53).
+  # A fourth member trains on targets a quarter of the way to that path, four at once: 11.94 mm
+  # against the triple's 11.96 (a plain-hidden fourth 11.94; a fifth, either kind, 11.97-11.98)
+  # for ~1.4x the triple's training; in expectation more members cannot do worse (footnote 54)
   tp_transformer_ensemble:
-    members: 3
-    member_overrides: [{}, {hidden_orientation_types: [bolt, nut]}, {distill: {weight: 0.5}}]
-    parallel_members: 3
+    members: 4
+    member_overrides: [{}, {hidden_orientation_types: [bolt, nut]}, {distill: {weight: 0.5}},
+                       {distill: {weight: 0.25}}]
+    parallel_members: 4
     model: {preset: default, max_epochs: 40, batch_size: 32, warmup_epochs: 2, patience: 40,
             output: offset_from_mean, d_model: 128, d_ff: 512, attention_dropout: 0.0,
             n_encoder_layers: 1, n_decoder_layers: 1, decoder_stride: 2, average_best_epochs: 5,
