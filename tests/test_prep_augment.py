@@ -63,6 +63,16 @@ def test_none_is_a_pass_through(rng: np.random.Generator) -> None:
         assert out.stats == demos.stats
 
 
+def test_recorded_ids_are_the_demos_the_copies_come_from(rng: np.random.Generator) -> None:
+    demos = train_demos(rng, {"a": 4, "b": 3})
+    out = augment_demos(demos, AugmentParams(copies=3), "y", np.random.default_rng(2))
+    train = demos.split("train")
+    assert out.recorded_ids == train.demo_ids == train.recorded_ids
+    copies = out.index[~out.index["demo_id"].isin(out.recorded_ids)]
+    assert len(copies) == 3 * len(train)
+    assert set(copies["source_demo"]) == set(train.demo_ids)
+
+
 @pytest.mark.parametrize("up_axis", ["y", "-z"])
 def test_copies_are_rigid_motions_of_their_source(rng: np.random.Generator, up_axis: str) -> None:
     demos = train_demos(rng, {"a": 6, "b": 3}, position_only=("b",))

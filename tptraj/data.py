@@ -108,6 +108,13 @@ class DemoSet:
         return list(self.index["demo_id"])
 
     @property
+    def recorded_ids(self) -> list[str]:
+        """The recorded demos (index.source_demo == demo_id), in index order: the others are
+        augmented copies of one of them."""
+        index = self.index
+        return list(index.loc[index["demo_id"] == index["source_demo"], "demo_id"])
+
+    @property
     def tasks(self) -> list[str]:
         return sorted(self.index["task"].unique())
 

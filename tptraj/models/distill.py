@@ -59,9 +59,9 @@ def cross_fitted_ridge_paths(
         features = object_features(demos, chosen.objects)  # (N, 3·objects)
         positions = demos.trajectory_array()[..., :3]  # (N, T, 3)
         n, steps, _ = positions.shape
+        lam = chosen.pose.lam
         for k, demo in enumerate(demos.demo_ids):
             rest = np.arange(n) != k
-            lam = chosen.pose.lam
             fitted = LinearMap(
                 lam, *ridge_fit(features[rest], positions[rest].reshape(n - 1, -1), lam)
             )
@@ -78,7 +78,7 @@ def distilled(train: DemoSet, val: DemoSet | None, weight: float) -> DemoSet:
         raise ValueError(f"distill: expected a weight in (0, 1], got {weight}")
     assert train.trajectories is not None
     source = dict(zip(train.index["demo_id"], train.index["source_demo"], strict=True))
-    recorded_ids = [d for d in train.demo_ids if source[d] == d]
+    recorded_ids = train.recorded_ids
     known = set(recorded_ids)
     orphans = sorted(d for d in train.demo_ids if source[d] not in known)
     if orphans:

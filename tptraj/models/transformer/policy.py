@@ -105,7 +105,7 @@ def rotation_references(
     in `demos`' recorded scenes (index.source_demo == demo_id: rotated copies would pull it
     toward their turns)."""
     index = demos.index
-    recorded = index.loc[index["demo_id"] == index["source_demo"], ["demo_id", "task"]]
+    recorded = index.loc[index["demo_id"].isin(demos.recorded_ids), ["demo_id", "task"]]
     scenes = demos.scenes.merge(recorded, on="demo_id", how="inner")
     scenes = scenes[scenes["has_orientation"].to_numpy(bool)]
     out = {}
@@ -304,8 +304,8 @@ def mean_prior(data: Batch, vocab: Vocabulary) -> torch.Tensor:
 def recorded_hull(train: DemoSet, data: Batch, vocab: Vocabulary) -> DemoHull:
     """The hull of `train`'s recorded demos (not its augmented copies); `data` = encode(train)."""
     assert data.targets is not None
-    source = dict(zip(train.index["demo_id"], train.index["source_demo"], strict=True))
-    recorded = np.array([source[d] == d for d in data.demo_ids])
+    recorded_ids = set(train.recorded_ids)
+    recorded = np.array([d in recorded_ids for d in data.demo_ids])
     task = (data.task_cols - vocab.first_task_column).numpy()
     missing = sorted(set(range(len(vocab.tasks))) - set(task[recorded].tolist()))
     if missing:
