@@ -126,8 +126,9 @@ models:
   # other two: 11.96 mm against 12.09 for a plain third member on an AMD EPYC with AVX-512,
   # better on 4 seeds of 5; held out in a nested check 12.14 against 12.30 (footnotes 52, 53).
   # A fourth member trains on targets a quarter of the way to that path, four at once: 11.94 mm
-  # against the triple's 11.96 (a plain-hidden fourth 11.94; a fifth, either kind, 11.97-11.98)
-  # for ~1.4x the triple's training; in expectation more members cannot do worse (footnote 54)
+  # against the triple's 11.96 (a fourth hiding the bolt's and nut's orientations 11.94; a
+  # fifth 11.97-11.98) for ~1.4x the triple's training; in expectation more members cannot do
+  # worse (footnote 54)
   tp_transformer_ensemble:
     members: 4
     member_overrides: [{}, {hidden_orientation_types: [bolt, nut]}, {distill: {weight: 0.5}},
