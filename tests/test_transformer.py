@@ -465,6 +465,28 @@ def test_resume_after_interruption_gives_the_uninterrupted_weights(
     assert rerun == [1, 2]
 
 
+@pytest.mark.parametrize(
+    "edited",
+    [
+        "tptraj.models.transformer.configuration",
+        "tptraj.models.transformer.modeling",
+        "tptraj.models.transformer.policy",
+        # they score the validation predictions that choose the kept epochs (select_epoch)
+        "tptraj.models.hull",
+        "tptraj.geometry",
+    ],
+)
+def test_an_edit_to_the_code_that_trains_changes_the_code_version(monkeypatch, edited) -> None:
+    import inspect
+
+    assert policy._code_version() == policy.CODE_VERSION
+    source = inspect.getsource
+    monkeypatch.setattr(
+        inspect, "getsource", lambda m: source(m) + ("\n# edited" if m.__name__ == edited else "")
+    )
+    assert policy._code_version() != policy.CODE_VERSION
+
+
 def test_save_load_round_trip_and_seeded_determinism(tmp_path) -> None:
     train, val = normalised_sets(3, 2)
     model = tiny_model().fit(train, val, np.random.default_rng(3))

@@ -408,15 +408,22 @@ class TrainState:
 
 
 def _code_version() -> str:
-    """Hash of the transformer's own source: a checkpoint made by other code is not resumed
-    (a changed model or training loop with an unchanged config must train afresh)."""
+    """Hash of the source of the code that decides what a run trains beyond what its
+    fingerprint holds: a checkpoint made by other code is not resumed (a changed model or
+    training loop with an unchanged config must train afresh). Besides the transformer's own
+    modules that is the geometry and the hull, which score the validation predictions that
+    choose the kept epochs; code whose output the fingerprint holds as data (the encoded
+    demos: tptraj.data, distill) need not be hashed."""
     import inspect
+    import sys
 
+    from tptraj import geometry
+    from tptraj.models import hull
     from tptraj.models.transformer import configuration, modeling
 
     h = hashlib.sha256(torch.__version__.encode())
-    for module in (configuration, modeling, inspect.getmodule(_code_version)):
-        h.update(inspect.getsource(module).encode())  # type: ignore[arg-type]
+    for module in (configuration, modeling, sys.modules[__name__], hull, geometry):
+        h.update(inspect.getsource(module).encode())
     return h.hexdigest()
 
 
