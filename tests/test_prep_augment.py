@@ -166,11 +166,15 @@ def test_params_reject_an_empty_angle_range() -> None:
 
 
 def variant_and_thesis(
-    rng: np.random.Generator, copies: int, **variant: object
+    rng: np.random.Generator,
+    copies: int,
+    range_deg: tuple[float, float] = (-30.0, 30.0),
+    **variant: object,
 ) -> tuple[DemoSet, DemoSet]:
-    """The same demos augmented (±30° about y, same draws) with `variant` set, and without."""
+    """The same demos augmented (angles in range_deg about y, same draws) with `variant` set,
+    and without."""
     demos = train_demos(rng, {"a": 3})
-    base = AugmentParams(copies=copies, angle_min_deg=-30.0, angle_max_deg=30.0)
+    base = AugmentParams(copies=copies, angle_min_deg=range_deg[0], angle_max_deg=range_deg[1])
     changed = augment_demos(demos, base.model_copy(update=variant), "y", np.random.default_rng(5))
     return changed, augment_demos(demos, base, "y", np.random.default_rng(5))
 
@@ -213,12 +217,16 @@ def test_keep_gripper_orientation_moves_positions_but_not_the_gripper_quaternion
         assert abs(angle) > 1e-3 and ndq(q2[0], q0[0]) > 1e-4  # which the thesis copy turns
 
 
+@pytest.mark.parametrize("range_deg", [(-30.0, 30.0), (-60.0, 60.0), (0.0, 360.0)])
 def test_start_blend_leaves_from_the_recorded_start_and_turns_in_by_half_a_cosine(
-    rng: np.random.Generator,
+    rng: np.random.Generator, range_deg: tuple[float, float]
 ) -> None:
     up = axis_vector("y")
-    blend, thesis = variant_and_thesis(rng, 20, start_blend=0.4)
+    blend, thesis = variant_and_thesis(rng, 20, range_deg, start_blend=0.4)
+    # θ in (−180°, 180°] from geometry alone, so the gripper is expected to turn the short way
     fractions, angles = recover_draws(thesis, up)
+    # the draws span the range, so a wider one does test larger turns
+    assert np.degrees(np.abs(angles).max()) > 0.6 * min(max(np.abs(range_deg)), 180.0)
     blended, rigid = Arrays(blend), Arrays(thesis)
     copies = blend.index[blend.index["source"] == "augment"]
     n_inside = 0

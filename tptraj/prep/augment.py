@@ -9,10 +9,11 @@ known (`has_orientation` false, identity quaternions) stay identity. With `pivot
 is always step 0, so every copy starts where its demo started (a fixed home position).
 With `gripper_orientation: keep`, the gripper's quaternions are copied unrotated (its
 positions and the objects still turn). With `start_blend` f > 0, the gripper's angle at step t
-is θ·w(t), w rising as half a cosine from 0 at step 0 to 1 at step f·(T − 1) and 1 after it
-(same pivot): every copy starts at its demo's recorded start pose, as a demonstrator who
-always leaves from one home pose would, and reaches the turned objects; the objects turn by
-the full θ.
+is θ·w(t), θ taken the short way round (in [−180°, 180°]: a copy drawn at 350° ramps in by
+−10°, which ends at the same pose), w rising as half a cosine from 0 at step 0 to 1 at step
+f·(T − 1) and 1 after it (same pivot): every copy starts at its demo's recorded start pose,
+as a demonstrator who always leaves from one home pose would, and reaches the turned objects;
+the objects turn by the full θ.
 
 Augmentation runs on the normalised data. Normalisation is isotropic (one scale for x, y,
 z), so it maps world space to normalised space by a similarity: a rotation about the
@@ -112,7 +113,11 @@ def augment_demos(
         q_gripper = q_rot[:, None]  # (C, 1, 4)
         if params.start_blend > 0:
             ramp = start_ramp(traj["step"].to_numpy(np.float64), params.start_blend)  # (T,)
-            q_gripper = quat_about_axis(up, angles[:, None] * ramp[None, :])  # (C, T, 4)
+            # the gripper turns the short way round: 350° ramps in as −10°, not as a spin
+            # (an angle within ±180° is kept as drawn, bit for bit)
+            wrapped = angles - np.copysign(2 * np.pi, angles)
+            short = np.where(np.abs(angles) > np.pi, wrapped, angles)  # (C,)
+            q_gripper = quat_about_axis(up, short[:, None] * ramp[None, :])  # (C, T, 4)
         traj_parts.append(_copies(traj, ids, np.full(len(traj), turn_gripper), pivots, q_gripper))
         scene_parts.append(
             _copies(scene, ids, scene["has_orientation"].to_numpy(bool), pivots, q_rot[:, None])
