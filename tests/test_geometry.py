@@ -119,6 +119,17 @@ def test_yaw_about_up() -> None:
         )
 
 
+def test_wrap_angle_turns_the_short_way_and_keeps_in_range_angles(
+    rng: np.random.Generator,
+) -> None:
+    beyond = np.radians([350.0, -350.0, 190.0, -190.0, 360.0, 750.0, -725.0])
+    expected = np.radians([-10.0, 10.0, -170.0, 170.0, 0.0, 30.0, -5.0])
+    np.testing.assert_allclose(g.wrap_angle(beyond), expected, atol=1e-12)
+    within = np.concatenate([rng.uniform(-np.pi, np.pi, 1000), [np.pi, -np.pi, 0.0, 1e-20, -3e-17]])
+    assert np.array_equal(g.wrap_angle(within), within)  # bit for bit, not rounded
+    assert g.wrap_angle(np.zeros((2, 3))).shape == (2, 3)
+
+
 def test_transforms_round_trip(rng: np.random.Generator) -> None:
     q = random_quats(rng, 4)
     p = rng.normal(size=(4, 3)) * 100

@@ -68,7 +68,8 @@ def test_recorded_ids_are_the_demos_the_copies_come_from(rng: np.random.Generato
     out = augment_demos(demos, AugmentParams(copies=3), "y", np.random.default_rng(2))
     train = demos.split("train")
     assert out.recorded_ids == train.demo_ids == train.recorded_ids
-    copies = out.index[~out.index["demo_id"].isin(out.recorded_ids)]
+    assert train.is_recorded.all() and out.is_recorded.sum() == len(train)
+    copies = out.index[~out.is_recorded]
     assert len(copies) == 3 * len(train)
     assert set(copies["source_demo"]) == set(train.demo_ids)
 

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from numpy.typing import NDArray
 
 from schemas.demos import IndexRow, SceneRow, TrajectoryRow
 from schemas.prep_reports import StatsFile
@@ -108,11 +109,15 @@ class DemoSet:
         return list(self.index["demo_id"])
 
     @property
+    def is_recorded(self) -> NDArray[np.bool_]:
+        """(N,) per index row: a recorded demo (index.source_demo == demo_id), not an augmented
+        copy of one."""
+        return (self.index["demo_id"] == self.index["source_demo"]).to_numpy(bool)
+
+    @property
     def recorded_ids(self) -> list[str]:
-        """The recorded demos (index.source_demo == demo_id), in index order: the others are
-        augmented copies of one of them."""
-        index = self.index
-        return list(index.loc[index["demo_id"] == index["source_demo"], "demo_id"])
+        """The recorded demos' ids, in index order."""
+        return list(self.index.loc[self.is_recorded, "demo_id"])
 
     @property
     def tasks(self) -> list[str]:

@@ -207,6 +207,14 @@ def quat_angle(q_a: ArrayLike, q_b: ArrayLike) -> FloatArray:
     return 2.0 * np.arccos(np.clip(dot, 0.0, 1.0))
 
 
+def wrap_angle(angle: ArrayLike) -> FloatArray:
+    """Angles (rad) wrapped into [−π, π]: one beyond ±π comes back as the same turn the short
+    way round (350° as −10°); one within ±π comes back as it was, bit for bit, so a caller's
+    in-range values are not rounded. (...) -> (...)."""
+    a = np.asarray(angle, dtype=np.float64)
+    return np.where(np.abs(a) > np.pi, np.mod(a + np.pi, 2 * np.pi) - np.pi, a)
+
+
 def yaw_about(q: ArrayLike, up: ArrayLike) -> FloatArray:
     """Heading angle (rad) about `up` (3,) of rotations q (..., 4): the angle of the rotated
     reference horizontal axis projected onto the plane normal to `up`."""

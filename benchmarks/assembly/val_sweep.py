@@ -238,7 +238,7 @@ def mixed(demos: DemoSet, per_task: int, beta: float, rng: np.random.Generator) 
     affine span the mixes do not leave (up to the slerp)."""
     assert demos.trajectories is not None
     index = demos.index
-    recorded = index[index["demo_id"].isin(demos.recorded_ids)]
+    recorded = index[demos.is_recorded]
     trajs = {str(k): v.sort_values("step") for k, v in demos.trajectories.groupby("demo_id")}
     scenes = {str(k): v.sort_values("individual") for k, v in demos.scenes.groupby("demo_id")}
     rows: list[dict[Any, Any]] = []

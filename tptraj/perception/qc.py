@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from tptraj.geometry import axis_vector, quat_angle, yaw_about
+from tptraj.geometry import axis_vector, quat_angle, wrap_angle, yaw_about
 
 XYZ = ["x", "y", "z"]
 QUAT = ["qx", "qy", "qz", "qw"]
@@ -46,7 +46,7 @@ def object_errors(scenes: pd.DataFrame, truth: pd.DataFrame, up_axis: str) -> pd
     )
     q, qt = j[QUAT].to_numpy(), j[[f"{c}_t" for c in QUAT]].to_numpy()
     up = axis_vector(up_axis)
-    dyaw = (yaw_about(q, up) - yaw_about(qt, up) + np.pi) % (2 * np.pi) - np.pi
+    dyaw = wrap_angle(yaw_about(q, up) - yaw_about(qt, up))
     return pd.DataFrame(
         {
             "demo_id": j["demo_id"],

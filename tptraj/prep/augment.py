@@ -35,7 +35,14 @@ import pandas as pd
 
 from schemas.params.prep import AugmentParams
 from tptraj.data import DemoSet
-from tptraj.geometry import FloatArray, axis_vector, quat_about_axis, quat_multiply, quat_rotate
+from tptraj.geometry import (
+    FloatArray,
+    axis_vector,
+    quat_about_axis,
+    quat_multiply,
+    quat_rotate,
+    wrap_angle,
+)
 
 QUAT = ["qx", "qy", "qz", "qw"]
 POSITION = ["x", "y", "z"]
@@ -114,9 +121,7 @@ def augment_demos(
         if params.start_blend > 0:
             ramp = start_ramp(traj["step"].to_numpy(np.float64), params.start_blend)  # (T,)
             # the gripper turns the short way round: 350° ramps in as −10°, not as a spin
-            # (an angle within ±180° is kept as drawn, bit for bit)
-            wrapped = angles - np.copysign(2 * np.pi, angles)
-            short = np.where(np.abs(angles) > np.pi, wrapped, angles)  # (C,)
+            short = wrap_angle(angles)  # (C,)
             q_gripper = quat_about_axis(up, short[:, None] * ramp[None, :])  # (C, T, 4)
         traj_parts.append(_copies(traj, ids, np.full(len(traj), turn_gripper), pivots, q_gripper))
         scene_parts.append(

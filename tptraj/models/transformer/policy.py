@@ -104,8 +104,7 @@ def rotation_references(
     """Per (task, object type): the sign-free mean rotation of the known object orientations
     in `demos`' recorded scenes (index.source_demo == demo_id: rotated copies would pull it
     toward their turns)."""
-    index = demos.index
-    recorded = index.loc[index["demo_id"].isin(demos.recorded_ids), ["demo_id", "task"]]
+    recorded = demos.index.loc[demos.is_recorded, ["demo_id", "task"]]
     scenes = demos.scenes.merge(recorded, on="demo_id", how="inner")
     scenes = scenes[scenes["has_orientation"].to_numpy(bool)]
     out = {}
