@@ -3,6 +3,7 @@ moved with each rotated copy, and the TP-Transformer training on them (`distill`
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import replace
 
 import numpy as np
@@ -111,12 +112,20 @@ def test_non_rigid_copies_fail_clearly_and_a_lone_demo_keeps_its_targets() -> No
     augmented = augment_demos(train, blended, "y", np.random.default_rng(0))
     with pytest.raises(ValueError, match=r"~aug0' is not a rigid motion of its source"):
         distilled(augmented, val, 0.5)
-    # K = 1: no teacher can be cross-fitted; the demo and its copies keep their targets
-    one = augment_demos(train.select(train.demo_ids[:1]), AugmentParams(copies=2), "y", rng)
-    with pytest.warns(UserWarning, match="'push' has 1 recorded train demo"):
-        kept = distilled(one, val, 0.5)
-    assert kept.trajectories is not None and one.trajectories is not None
-    pd.testing.assert_frame_equal(kept.trajectories, one.trajectories, check_exact=True)
+    # K = 1, 2: a demo's teacher would be fitted on at most one other demo, whose path it
+    # would be whatever the scene; the demos and their copies keep their targets
+    for k in (1, 2):
+        few = augment_demos(train.select(train.demo_ids[:k]), AugmentParams(copies=2), "y", rng)
+        with pytest.warns(UserWarning, match=f"'push' has {k} recorded train demo.*at least 3"):
+            kept = distilled(few, val, 0.5)
+        assert kept.trajectories is not None and few.trajectories is not None
+        pd.testing.assert_frame_equal(kept.trajectories, few.trajectories, check_exact=True)
+    with warnings.catch_warnings():  # K = 3: a teacher (the first test checks its paths)
+        warnings.simplefilter("error")
+        three = train.select(train.demo_ids[:3])
+        taught = distilled(three, val, 0.5).trajectories
+    assert taught is not None and three.trajectories is not None
+    assert not np.allclose(taught[XYZ], three.trajectories[XYZ])
     orphan = replace(train, index=train.index.assign(source_demo="gone"))
     with pytest.raises(ValueError, match="source_demo 'gone', which is not a recorded demo"):
         distilled(orphan, val, 0.5)

@@ -34,13 +34,16 @@ XYZ = ["x", "y", "z"]
 # its source's point moved by the fitted rigid motion: the rotation augmentation is exact up
 # to float rounding; anything more is an augmentation the teacher cannot follow
 RIGID_TOLERANCE = 1e-6
+# recorded demos a task needs for its cross-fitted teacher: each is refitted on the others
+MIN_TEACHER_DEMOS = 3
 
 
 def cross_fitted_ridge_paths(
     recorded: DemoSet, val: DemoSet | None, config: RidgeConfig
 ) -> dict[str, FloatArray]:
     """Each recorded demo's teacher path (T, 3), keyed by demo_id, in `recorded`'s units; none
-    for the demos of a task with a single recorded demo (a warning names the task).
+    for the demos of a task with fewer than MIN_TEACHER_DEMOS recorded demos (a warning names
+    the task).
 
     recorded: normalised demos, each its own source; val: the validation demos that choose
     the objects and λ (None: every object, config.default_lambda, as `ridge_select` does)."""
@@ -48,10 +51,13 @@ def cross_fitted_ridge_paths(
     paths: dict[str, FloatArray] = {}
     for task in recorded.tasks:
         demos = recorded.task(task)
-        if len(demos) < 2:  # nothing to fit once the demo is left out
+        # left out of two, a demo's ridge is fitted on the other alone, which makes it that
+        # demo's path whatever the scene: a teacher that knows no object's effect
+        if len(demos) < MIN_TEACHER_DEMOS:
             warnings.warn(
-                f"distill: task {task!r} has {len(demos)} recorded train demo; the "
-                "cross-fitted teacher needs at least 2, so its targets stay as recorded",
+                f"distill: task {task!r} has {len(demos)} recorded train demo(s); the "
+                f"cross-fitted teacher needs at least {MIN_TEACHER_DEMOS} (a ridge fitted on "
+                "one demo is that demo's path), so its targets stay as recorded",
                 stacklevel=2,
             )
             continue
