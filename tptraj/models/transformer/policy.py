@@ -303,8 +303,7 @@ def mean_prior(data: Batch, vocab: Vocabulary) -> torch.Tensor:
 def recorded_hull(train: DemoSet, data: Batch, vocab: Vocabulary) -> DemoHull:
     """The hull of `train`'s recorded demos (not its augmented copies); `data` = encode(train)."""
     assert data.targets is not None
-    recorded_ids = set(train.recorded_ids)
-    recorded = np.array([d in recorded_ids for d in data.demo_ids])
+    recorded = train.is_recorded  # data's rows are train's index rows, in order (encode)
     task = (data.task_cols - vocab.first_task_column).numpy()
     missing = sorted(set(range(len(vocab.tasks))) - set(task[recorded].tolist()))
     if missing:
