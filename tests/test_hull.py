@@ -7,7 +7,15 @@ import numpy as np
 import pytest
 
 from tptraj.geometry import quat_about_axis, quat_normalise
-from tptraj.models.hull import DemoHull, fit_hull, hull_basis, project
+from tptraj.models.hull import (
+    DemoHull,
+    fit_hull,
+    hull_basis,
+    project,
+    project_windowed,
+    window_weights,
+    windowed_hull_basis,
+)
 
 UP = np.array([0.0, 0.0, 1.0])
 
@@ -138,3 +146,59 @@ def test_a_quaternion_weight_lets_the_positions_choose_the_orientation() -> None
     again = project(poses[2][None], hull_basis(hull, 0, 20, 3.0), 0.0, 0.0)[0]
     np.testing.assert_allclose(again[:, :3], poses[2, :, :3], atol=1e-10)
     assert error(again[:, 3:]) < 1e-10
+
+
+def test_time_windows_are_a_partition_of_unity() -> None:
+    weights = window_weights(21, 3)
+    assert weights.shape == (3, 21)
+    np.testing.assert_allclose(weights.sum(0), 1.0, atol=1e-12)
+    # centred on the first, middle and last steps; each window reaches its neighbours' centres
+    assert weights[:, [0, 10, 20]].tolist() == np.eye(3).tolist()
+    assert np.flatnonzero(weights[0]).tolist() == list(range(10))
+    assert np.flatnonzero(weights[2]).tolist() == list(range(11, 21))
+    assert window_weights(2, 5).shape == (2, 2)  # no more windows than steps
+    np.testing.assert_array_equal(window_weights(7, 1), np.ones((1, 7)))
+    with pytest.raises(ValueError, match="expected windows ≥ 1, got 0"):
+        window_weights(7, 0)
+
+
+def windowed(poses: np.ndarray, hull: DemoHull, windows: int, residual: float) -> np.ndarray:
+    basis = windowed_hull_basis(hull, 0, poses.shape[1], 2.0, windows)
+    return project_windowed(poses, basis, residual, residual)
+
+
+def test_one_window_is_the_plain_projection_and_a_combination_stays_in_every_window() -> None:
+    rng = np.random.default_rng(8)
+    poses = demos(5, 30, rng)
+    hull = one_task_hull(poses)
+    noisy = poses[1:2] + np.concatenate([rng.normal(0, 0.05, (1, 30, 3)), np.zeros((1, 30, 4))], -1)
+    noisy[..., 3:] = quat_normalise(noisy[..., 3:] + rng.normal(0.0, 0.05, (1, 30, 4)))
+    plain = project(noisy, hull_basis(hull, 0, 30, 2.0), 0.25, 0.25)
+    np.testing.assert_array_equal(windowed(noisy, hull, 1, 0.25), plain)
+    # a recorded demo (one set of demo weights for the whole pose) is inside every window's hull
+    out = windowed(poses[3:4], hull, 4, 0.0)
+    np.testing.assert_allclose(out[..., :3], poses[3:4, :, :3], atol=1e-10)
+    cosine = np.abs(np.sum(out[..., 3:] * poses[3:4, :, 3:], -1))
+    np.testing.assert_allclose(cosine, 1.0, atol=1e-10)
+    np.testing.assert_allclose(windowed(noisy, hull, 3, 1.0), noisy, atol=1e-12)  # residual 1
+    np.testing.assert_allclose(np.linalg.norm(windowed(noisy, hull, 3, 0.0)[..., 3:], axis=-1), 1.0)
+
+
+def test_windows_follow_demo_weights_that_change_along_the_trajectory() -> None:
+    rng = np.random.default_rng(9)
+    poses = demos(6, 41, rng)
+    hull = one_task_hull(poses)
+    # demo 0 until the middle step, demo 5 after it: with three windows (centred on steps 0,
+    # 20, 40) the first and last windows hold one demo each, and only the middle one must
+    # compromise; one set of weights for the whole trajectory must compromise everywhere
+    switch = (np.arange(41) >= 20)[:, None]
+    truth = np.where(switch, poses[5, :, :3], poses[0, :, :3])
+    pred = np.concatenate([truth, poses[0, :, 3:]], -1)[None]
+
+    def error(windows: int) -> float:
+        basis = windowed_hull_basis(hull, 0, 41, None, windows)
+        return float(np.linalg.norm(project_windowed(pred, basis, 0.0, 0.0)[0, :, :3] - truth))
+
+    assert error(1) > 0.1
+    assert error(3) < 0.8 * error(1)  # 1.01 against 1.36
+    assert error(5) < error(3)  # narrower windows, closer still (0.80)

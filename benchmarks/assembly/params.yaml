@@ -128,7 +128,10 @@ models:
   # A fourth member trains on targets a quarter of the way to that path, four at once: 11.94 mm
   # against the triple's 11.96 (a fourth hiding the bolt's and nut's orientations 11.94; a
   # fifth 11.97-11.98) for ~1.4x the triple's training; in expectation more members cannot do
-  # worse (footnote 54)
+  # worse (footnote 54). The demo weights of the projection change along the trajectory, over
+  # three overlapping triangular time windows (`windows: 3`, tptraj/models/hull.py): on the
+  # committed four's validation predictions 11.835 mm against 11.935, better on each seed
+  # (windows 2 / 4 / 5 / 6: 11.935 / 11.907 / 11.871 / 11.900; footnote 57)
   tp_transformer_ensemble:
     members: 4
     member_overrides: [{}, {hidden_orientation_types: [bolt, nut]}, {distill: {weight: 0.5}},
@@ -139,7 +142,7 @@ models:
             n_encoder_layers: 1, n_decoder_layers: 1, decoder_stride: 2, average_best_epochs: 5,
             object_rotation: quaternion_aligned,
             hull_projection: {position_residual: 0.25, orientation_residual: 0.0,
-                              quaternion_weight: 2.0, select_epoch: true}}
+                              quaternion_weight: 2.0, select_epoch: true, windows: 3}}
   tpgmm: {up_axis: z}
   kmp: {up_axis: z}
   tppromp: {up_axis: z}

@@ -88,6 +88,9 @@ class HullProjection(ParamsSection):
     # True: the best epoch is the one whose *projected* validation prediction scores best
     # (what is predicted is what is selected); the projection is then part of the training
     select_epoch: bool = False
+    # > 1: the demo weights may change along the trajectory, over this many overlapping
+    # triangular time windows (tptraj/models/hull.py); 1: one set for the whole trajectory
+    windows: int = Field(default=1, ge=1)
 
 
 class Distillation(ParamsSection):

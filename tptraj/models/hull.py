@@ -18,6 +18,13 @@ add the rotations back. A demo shorter than its task's longest holds its last po
 request longer than the hull holds the hull's last step, as the mean prior does. Quaternions
 are sign-aligned to the per-step mean before they are averaged or projected, and the
 projected ones renormalised.
+
+With `windows` W > 1 the demo weights may change along the trajectory: the steps are covered
+by W overlapping triangular windows (a partition of unity), each window's part of the
+prediction is projected onto the hull of the demos restricted to that window's steps, and
+the projections are blended by the windows' weights. A motion's phases (reach, grasp,
+transport) depend on different objects, so one set of demo weights for a whole trajectory
+is stiffer than the scene's effect; a per-step hull (K points in R^7) would constrain nothing.
 """
 
 from __future__ import annotations
@@ -183,4 +190,83 @@ def project(
     if q_inside is not None:
         moved = q_inside + orientation_residual * (q - q_inside)
         out[..., 3:] = quat_normalise(mean[:, 3:] + moved.reshape(out[..., 3:].shape))
+    return out
+
+
+def window_weights(length: int, windows: int) -> np.ndarray:
+    """(W, length) weights of W = min(windows, length) overlapping triangular windows over the
+    steps, centred at evenly spaced steps from the first to the last: every step's weights
+    sum to 1; one window of ones for W = 1."""
+    if windows < 1:
+        raise ValueError(f"window_weights: expected windows ≥ 1, got {windows}")
+    count = min(windows, length)
+    if count == 1:
+        return np.ones((1, length))
+    centres = np.linspace(0.0, length - 1.0, count)
+    width = centres[1] - centres[0]
+    steps = np.arange(length)
+    return np.clip(1.0 - np.abs(steps[None, :] - centres[:, None]) / width, 0.0, 1.0)
+
+
+@dataclass(frozen=True)
+class WindowedHullBasis:
+    """One task's hull at one request length in time windows: window j covers the steps
+    steps[j] (S_j,) with weights[j] (S_j,) > 0 there, and bases[j] spans the recorded demos
+    restricted to those steps. One window covering every step with weight 1 is the plain
+    hull."""
+
+    steps: tuple[np.ndarray, ...]
+    weights: tuple[np.ndarray, ...]
+    bases: tuple[HullBasis, ...]
+
+
+def windowed_hull_basis(
+    hull: DemoHull,
+    task: int,
+    length: int,
+    quaternion_weight: float | None = None,
+    windows: int = 1,
+) -> WindowedHullBasis:
+    """Task `task`'s hull cut or extended to `length` steps, in `windows` time windows."""
+    weights = window_weights(length, windows)
+    if len(weights) == 1:
+        whole = np.arange(length)
+        return WindowedHullBasis(
+            (whole,), (weights[0],), (hull_basis(hull, task, length, quaternion_weight),)
+        )
+    mean = _held(hull.mean[task], length)  # (L, 7)
+    deviations = _held(hull.deviations[task], length)  # (N, L, 7)
+    covered = [np.flatnonzero(w > 0) for w in weights]
+    bases = tuple(
+        hull_basis(
+            DemoHull(mean[None, s], deviations[None, :, s], hull.with_orientation[task : task + 1]),
+            0,
+            len(s),
+            quaternion_weight,
+        )
+        for s in covered
+    )
+    return WindowedHullBasis(
+        tuple(covered), tuple(w[s] for w, s in zip(weights, covered, strict=True)), bases
+    )
+
+
+def project_windowed(
+    poses: np.ndarray,
+    basis: WindowedHullBasis,
+    position_residual: float,
+    orientation_residual: float,
+) -> np.ndarray:
+    """poses (B, L, 7) of one task: each window's steps projected onto its own hull (`project`)
+    and the projections blended by the windows' weights, quaternions renormalised; with one
+    window, `project` itself. Returns (B, L, 7)."""
+    if len(basis.bases) == 1:
+        return project(poses, basis.bases[0], position_residual, orientation_residual)
+    out = np.zeros(np.shape(poses))
+    for steps, weights, window in zip(basis.steps, basis.weights, basis.bases, strict=True):
+        moved = project(poses[:, steps], window, position_residual, orientation_residual)
+        out[:, steps] += weights[None, :, None] * moved
+    # a weighted mean of unit quaternions on one hemisphere (each window's projection is
+    # signed toward the same per-step mean), renormalised
+    out[..., 3:] = quat_normalise(out[..., 3:])
     return out

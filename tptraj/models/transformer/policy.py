@@ -40,7 +40,13 @@ from tptraj.geometry import (
     quat_to_matrix,
 )
 from tptraj.models.distill import distilled
-from tptraj.models.hull import DemoHull, HullBasis, fit_hull, hull_basis, project
+from tptraj.models.hull import (
+    DemoHull,
+    WindowedHullBasis,
+    fit_hull,
+    project_windowed,
+    windowed_hull_basis,
+)
 from tptraj.models.protocol import TrajectoryModel, register
 from tptraj.models.transformer.configuration import (
     GRIPPER,
@@ -868,12 +874,12 @@ class TPTransformer(TrajectoryModel):
         key = ("hull", task_col, poses.shape[1])
         if key not in self._inference_cache:
             task = task_col - self.vocab_.first_task_column
-            self._inference_cache[key] = hull_basis(
-                hull, task, poses.shape[1], how.quaternion_weight
+            self._inference_cache[key] = windowed_hull_basis(
+                hull, task, poses.shape[1], how.quaternion_weight, how.windows
             )
         basis = self._inference_cache[key]
-        assert isinstance(basis, HullBasis)
-        return project(poses, basis, how.position_residual, how.orientation_residual)
+        assert isinstance(basis, WindowedHullBasis)
+        return project_windowed(poses, basis, how.position_residual, how.orientation_residual)
 
     def _project_rows(self, poses: np.ndarray, task_cols: np.ndarray, lengths: np.ndarray) -> None:
         """poses (N, T_max, 7) float64 of demos of tasks task_cols and lengths (N,), each moved
