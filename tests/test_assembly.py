@@ -261,7 +261,7 @@ def test_results_table_puts_ours_next_to_published():
     )
     results = {"models": aggregate(per_demo), "meta": {"seeds": [1, 2]}}
     text = render_results(results, PUBLISHED, "n15_v3t3", 15)
-    assert "| ours: ridge | 11.5 ± 0.7 | 11.5 ± 0.7 | 0.020 ± 0.000 |" in text
+    assert "| ours: ridge | 11.5 ± 0.7 | 11.50 ± 0.71 | 0.020 ± 0.000 |" in text
     assert "| published: TP-Transformer | 19.0 ± 5.0 | 17.8 | 0.026 |" in text
     assert "| published: TP-GMM | — | 58.6 | — |" in text
     assert "re-anchors on the *true* gripper pose" in text and "open-loop" in text

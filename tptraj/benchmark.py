@@ -223,7 +223,8 @@ def render_results(
         f"Manifest `{manifest}` (K = {k} training demos per sub-task, 3 validation, 3 test), "
         f"seeds {', '.join(str(s) for s in seeds)}. ADE in mm over all padded steps "
         "(step 0 included), NDQ over all steps; per seed the mean over the test demos, then "
-        "mean ± std (ddof = 1) over seeds. The overall column is the mean of the per-task means.",
+        "mean ± std (ddof = 1) over seeds. The overall column is the mean of the per-task means, "
+        "to two decimals, so that a few hundredths above or below a bar stay visible.",
         "",
         "**Protocol difference.** Our models, the transformer included, predict the whole "
         "trajectory open-loop from the initial (overhead ZED) scene only. The published "
@@ -241,7 +242,7 @@ def render_results(
         lines.append(
             f"| ours: {name} | "
             + " | ".join(cells)
-            + f" | {_fmt(m['overall']['ade_mm'], 1)} | {_fmt(m['overall']['ndq'], 3)} |"
+            + f" | {_fmt(m['overall']['ade_mm'], 2)} | {_fmt(m['overall']['ndq'], 3)} |"
         )
     for method in ("TP-Transformer", "TP-ProMP", "TP-GMM", "CNEP", "CNMP"):
         row = published_row(published, method, k)
