@@ -185,6 +185,7 @@ stages:
         - tptraj/data.py
         - tptraj/geometry.py
         - tptraj/io.py
+        - tptraj/metrics.py
         - schemas/__init__.py
         - schemas/contract.py
         - schemas/demos.py

@@ -265,6 +265,13 @@ def test_results_table_puts_ours_next_to_published():
     assert "| published: TP-Transformer | 19.0 ± 5.0 | 17.8 | 0.026 |" in text
     assert "| published: TP-GMM | — | 58.6 | — |" in text
     assert "re-anchors on the *true* gripper pose" in text and "open-loop" in text
+    assert "hull position residual" not in text
+    results["meta"]["hull_position_residual"] = {"ridge": {"2": 1.0, "1": 0.25}}
+    text = render_results(results, PUBLISHED, "n15_v3t3", 15)
+    assert (
+        "`ridge` chose its hull position residual on the validation demos after training: "
+        "0.25 / 1 (seeds" in text
+    )
 
 
 def test_results_table_names_only_the_counterparts_it_shows():
@@ -525,3 +532,10 @@ def test_k_sweep_marks_rows_whose_transformer_settings_differ_from_the_committed
     assert table["5"].endswith("| not recorded |")
     assert table["10"].endswith("| differ: entry=tp_transformer_ensemble, members=2 |")
     assert table["15"].endswith("| same |")
+    choice = {"tp_transformer_ensemble": {"9871": 1.0, "9872": 0.5}}
+    chosen = {
+        "meta": {**committed["meta"], "hull_position_residual": choice},
+        "models": committed["models"],
+    }
+    text = sweep.render([(2, chosen), (15, committed)], 40)
+    assert "per seed (1: the positions as predicted): K=2: 1 / 0.5" in text

@@ -9,7 +9,7 @@ import torch
 
 from schemas.params.transformer import TransformerEnsembleParams, TransformerParams
 from tests.test_transformer import TINY, normalised_sets
-from tptraj.models.ensemble import TPTransformerEnsemble, ensemble_mean
+from tptraj.models.ensemble import TPTransformerEnsemble, ensemble_mean, task_mean_ade
 from tptraj.models.protocol import FitContext
 from tptraj.models.transformer import TPTransformer
 
@@ -224,3 +224,87 @@ def test_a_member_failing_stops_the_others_and_the_ensemble_resumes(tmp_path) ->
     )
     assert len(epochs) < 3 * EPOCHS  # the checkpointed epochs were not redone
     pd.testing.assert_frame_equal(resumed.predict(request), full.predict(request), atol=0, rtol=0)
+
+
+def projected_ensemble(residual: float, choose: list[float] | None = None) -> TPTransformerEnsemble:
+    hull = {"position_residual": residual, "orientation_residual": 0.0, "quaternion_weight": 2.0}
+    return TPTransformerEnsemble(
+        TransformerEnsembleParams.model_validate(
+            {
+                "members": 2,
+                "model": {**MEMBER, "hull_projection": hull},
+                "choose_position_residual": choose or [],
+            }
+        )
+    )
+
+
+def test_the_hull_residual_is_chosen_on_the_validation_demos(tmp_path) -> None:
+    train, val = normalised_sets(4, 3)
+    request, truth = val.without_trajectories(), val.to_world()
+    run = tmp_path / "run"  # every fit below resumes the same two finished members
+    candidates = [0.0, 0.5, 1.0]
+    fixed = {
+        r: projected_ensemble(r).fit(train, val, np.random.default_rng(3), FitContext(run_dir=run))
+        for r in candidates
+    }
+    expected = {r: task_mean_ade(m.predict(truth), truth) for r, m in fixed.items()}
+    assert max(expected.values()) - min(expected.values()) > 1e-3  # the choice matters here
+    # residual 1 keeps every position: the score of the members' unprojected mean
+    plain = ensemble(2).fit(train, val, np.random.default_rng(3), FitContext(run_dir=run))
+    np.testing.assert_allclose(expected[1.0], task_mean_ade(plain.predict(truth), truth))
+    best = min(expected, key=expected.__getitem__)
+
+    live = RecordingLive()
+    chosen = projected_ensemble(0.5, candidates).fit(
+        train, val, np.random.default_rng(3), FitContext(run_dir=run, live=live)
+    )
+    assert chosen.position_residual_ == best
+    assert list(chosen.position_residual_scores_) == candidates
+    np.testing.assert_allclose(
+        list(chosen.position_residual_scores_.values()), list(expected.values())
+    )
+    assert [m.config.hull_projection.position_residual for m in chosen.members_] == [best] * 2  # type: ignore[union-attr]
+    assert ("hull_position_residual", best) in live.rows
+    pd.testing.assert_frame_equal(chosen.predict(request), fixed[best].predict(request))
+
+    chosen.save(tmp_path / "m")
+    loaded = TPTransformerEnsemble.load(tmp_path / "m")
+    assert loaded.position_residual_ == best
+    assert loaded.position_residual_scores_ == chosen.position_residual_scores_
+    pd.testing.assert_frame_equal(
+        loaded.predict(request), chosen.predict(request), check_exact=True
+    )
+    # a model without a choice saved over it leaves no stale record
+    fixed[0.0].save(tmp_path / "m")
+    assert not (tmp_path / "m" / "hull_choice.json").exists()
+    assert TPTransformerEnsemble.load(tmp_path / "m").position_residual_ is None
+
+
+def test_a_residual_choice_needs_every_member_projected_and_distinct_candidates() -> None:
+    hull = {"position_residual": 0.25}
+    with pytest.raises(ValueError, match=r"members \[1\] have none"):
+        TransformerEnsembleParams.model_validate(
+            {
+                "members": 2,
+                "model": {**MEMBER, "hull_projection": hull},
+                "member_overrides": [{}, {"hull_projection": None}],
+                "choose_position_residual": [0.25, 1.0],
+            }
+        )
+    with pytest.raises(ValueError, match=r"expected distinct values, got \[0.5, 0.5\]"):
+        TransformerEnsembleParams.model_validate(
+            {
+                "members": 2,
+                "model": {**MEMBER, "hull_projection": hull},
+                "choose_position_residual": [0.5, 0.5],
+            }
+        )
+    with pytest.raises(ValueError, match="less than or equal to 1"):
+        TransformerEnsembleParams.model_validate(
+            {
+                "members": 2,
+                "model": {**MEMBER, "hull_projection": hull},
+                "choose_position_residual": [1.5],
+            }
+        )

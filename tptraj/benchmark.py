@@ -261,8 +261,14 @@ def render_results(
             + f" | {ref['ade_mm_mean_over_actions'][i]:.1f} | "
             f"{ref['ndq_mean_over_actions'][i]:.3f} |"
         )
+    lines.append("")
+    for name, per_seed in sorted(results["meta"].get("hull_position_residual", {}).items()):
+        chosen = " / ".join(f"{per_seed[str(s)]:g}" for s in seeds if str(s) in per_seed)
+        lines.append(
+            f"`{name}` chose its hull position residual on the validation demos after "
+            f"training: {chosen} (seeds in the order above; 1: the positions as predicted)."
+        )
     lines += [
-        "",
         "Our counterparts of the published methods: "
         + ", ".join(
             f"`{ours}` ↔ {theirs}" for ours, theirs in PUBLISHED_NAME.items() if ours in models

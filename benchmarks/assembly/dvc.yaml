@@ -169,6 +169,7 @@ stages:
       - ../../../../tptraj/data.py
       - ../../../../tptraj/geometry.py
       - ../../../../tptraj/io.py
+      - ../../../../tptraj/metrics.py
       - ../../../../schemas/__init__.py
       - ../../../../schemas/contract.py
       - ../../../../schemas/demos.py
@@ -240,6 +241,7 @@ stages:
         - ../../../../tptraj/data.py
         - ../../../../tptraj/geometry.py
         - ../../../../tptraj/io.py
+        - ../../../../tptraj/metrics.py
         - ../../../../schemas/__init__.py
         - ../../../../schemas/contract.py
         - ../../../../schemas/demos.py
@@ -272,6 +274,7 @@ stages:
       - ../../schemas/params/benchmark.py
       - ../../schemas/params/importer.py
       - ../../schemas/params/transformer.py
+      - ../../schemas/runs.py
       - ../../${import_poses.source}/published_results.json
       - ../../${import_poses.source}/splits.json
     params: [benchmark, import_poses.source, paths.reports, models]

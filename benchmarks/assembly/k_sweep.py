@@ -169,6 +169,19 @@ def render(rows: list[tuple[int, dict]], committed_epochs: int) -> str:
         "Transformer epochs per K (same optimizer steps as K = 15): "
         + ", ".join(f"K={k}: {e}" for k, e in epochs.items()),
     ]
+    chosen = {  # the transformer's hull residual, chosen per seed on its validation demos
+        k: " / ".join(f"{v:g}" for v in per_seed.values())
+        for k, r in rows
+        for name, per_seed in r["meta"].get("hull_position_residual", {}).items()
+        if name == transformer_name(r["models"])
+    }
+    if chosen:
+        lines += [
+            "",
+            "Hull position residual chosen on the validation demos, per seed "
+            "(1: the positions as predicted): "
+            + ", ".join(f"K={k}: {c}" for k, c in chosen.items()),
+        ]
     lines.append("")
     return "\n".join(lines)
 

@@ -1,7 +1,8 @@
 """Aggregate the per-seed scores and write results.json + RESULTS.md (stage `results`).
 
 Runs in benchmarks/assembly. Reads runs/<seed>/${paths.reports}/assembly_scores.json for every
-`benchmark.seeds`, aggregates them per `tptraj.benchmark.aggregate` (the upstream protocol)
+`benchmark.seeds`, aggregates them per `tptraj.benchmark.aggregate` (the upstream protocol),
+records what the models chose on the validation demos (an ensemble's `hull_choice.json`)
 and renders the table next to the published numbers of the dataset's published_results.json.
 RESULTS.md is only ever written by this script.
 """
@@ -15,6 +16,7 @@ import pandas as pd
 from schemas.params.base import PathsParams
 from schemas.params.benchmark import BenchmarkParams
 from schemas.params.importer import ImportPosesParams
+from schemas.runs import HullChoiceRecord
 from tptraj import io
 from tptraj.benchmark import aggregate, render_results
 from tptraj.importers import resolve_dataset
@@ -36,6 +38,14 @@ def main() -> None:
                 f"expected {bench.manifest} seed {seed}"
             )
         rows.extend(scores["scores"])
+    # what a model chose on the validation demos after training (an ensemble's hull residual)
+    choices: dict[str, dict[str, float]] = {}
+    for name in models:
+        for seed in bench.seeds:
+            path = Path(bench.runs) / str(seed) / paths.models / name / HullChoiceRecord.FILE
+            if path.exists():
+                record = io.read_record(path, HullChoiceRecord)
+                choices.setdefault(name, {})[str(seed)] = record.position_residual
     per_demo = pd.DataFrame(rows)
     per_demo["ndq"] = per_demo["ndq"].astype(float)
     splits = io.read_json(dataset / "splits.json")
@@ -49,6 +59,7 @@ def main() -> None:
             "protocol": "published_results.json -> protocol; open-loop prediction "
             "from the initial ZED scene",
             "models": models,
+            "hull_position_residual": choices,
         },
     }
     io.write_json(results, bench.results_json)

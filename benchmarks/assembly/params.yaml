@@ -131,9 +131,14 @@ models:
   # worse (footnote 54). The demo weights of the projection change along the trajectory, over
   # three overlapping triangular time windows (`windows: 3`, tptraj/models/hull.py): on the
   # committed four's validation predictions 11.835 mm against 11.935, better on each seed
-  # (windows 2 / 4 / 5 / 6: 11.935 / 11.907 / 11.871 / 11.900; footnote 57)
+  # (windows 2 / 4 / 5 / 6: 11.935 / 11.907 / 11.871 / 11.900; footnote 57). After training,
+  # the ensemble chooses the hull's position residual on its validation demos
+  # (`choose_position_residual`; 1 keeps the positions as predicted): at K = 15 it chooses the
+  # quarter on every seed, while the fewer demos of K = 1 / 2 / 5 call for more of the
+  # prediction outside their hull (footnote 58)
   tp_transformer_ensemble:
     members: 4
+    choose_position_residual: [0.0, 0.25, 0.5, 0.75, 1.0]
     member_overrides: [{}, {hidden_orientation_types: [bolt, nut]}, {distill: {weight: 0.5}},
                        {distill: {weight: 0.25}}]
     parallel_members: 4

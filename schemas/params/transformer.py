@@ -15,7 +15,7 @@ config lists every value, so a model never depends on preset defaults changing l
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import Field, model_validator
 
@@ -213,6 +213,15 @@ class TransformerEnsembleParams(ParamsSection):
     # after the other with 2 threads each. A member's weights depend on the intra-op thread
     # count it trains with (1 when this is > 1, else `train.threads`), not on this number
     parallel_members: int = Field(default=1, ge=1)
+    # candidates for every member's `hull_projection.position_residual`, chosen after the
+    # members train by the ensemble's validation ADE (the protocol's: per-task means, then
+    # their mean; the first candidate on ties). The residual that suits a hull of K demos
+    # falls with K (benchmarks/assembly/EXPERIMENTS.md ⁵⁸); the members' epochs are still
+    # chosen with their configured residual, so a choice never retrains them. Empty: the
+    # configured residuals stay
+    choose_position_residual: list[Annotated[float, Field(ge=0, le=1)]] = Field(
+        default_factory=list
+    )
 
     @model_validator(mode="after")
     def _check_overrides(self) -> TransformerEnsembleParams:
@@ -223,6 +232,20 @@ class TransformerEnsembleParams(ParamsSection):
             )
         for k in range(len(self.member_overrides)):
             self.member_params(k)  # a bad key or value fails here, not mid-training
+        candidates = self.choose_position_residual
+        if len(set(candidates)) != len(candidates):
+            raise ValueError(
+                f"choose_position_residual: expected distinct values, got {candidates}"
+            )
+        if candidates:
+            unprojected = [
+                k for k in range(self.members) if self.member_params(k).hull_projection is None
+            ]
+            if unprojected:
+                raise ValueError(
+                    "choose_position_residual: expected every member to have a "
+                    f"hull_projection, members {unprojected} have none"
+                )
         return self
 
     def member_params(self, k: int) -> TransformerParams:

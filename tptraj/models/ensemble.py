@@ -23,6 +23,11 @@ each network draws its dropout masks from its own generator, so a member's weigh
 depend on which others train beside it). Their curves reach DVCLive when all have finished,
 member after member, as one-at-a-time training logs them; `on_epoch_end` is called from the
 member's thread. When one member fails, the others stop at their next epoch's end.
+
+With `choose_position_residual`, the trained members' hull position residual is then chosen
+on the validation demos: each candidate's ensemble prediction is scored by the protocol's
+ADE and the best is written into every member's `hull_projection` (and `hull_choice.json`).
+On few demos the hull holds less of a new scene's path, so a larger residual suits them.
 """
 
 from __future__ import annotations
@@ -36,10 +41,14 @@ from typing import Any
 import numpy as np
 import pandas as pd
 import torch
+from pydantic import BaseModel
 
 from schemas.params.transformer import TransformerEnsembleParams
+from schemas.runs import HullChoiceRecord, ResidualScore
+from tptraj import io
 from tptraj.data import DemoSet
 from tptraj.geometry import quat_mean_grouped
+from tptraj.metrics import score_demos
 from tptraj.models.protocol import FitContext, TrajectoryModel, register
 from tptraj.models.transformer import TPTransformer
 from tptraj.models.transformer.policy import log_history
@@ -77,6 +86,14 @@ def ensemble_mean(
     return out
 
 
+def task_mean_ade(predictions: pd.DataFrame, truth: DemoSet) -> float:
+    """The assembly protocol's ADE (mm): each demo's mean position error, averaged per task,
+    then over the tasks. predictions: TrajectoryRow table of `truth`'s demos and steps, in
+    world mm; truth: a world-unit DemoSet with trajectories."""
+    per_demo = score_demos(predictions, truth)
+    return float(per_demo.groupby("task")["ade_mm"].mean().mean())
+
+
 class _Stopped(Exception):
     """Raised in a member's thread at an epoch's end once another member has failed."""
 
@@ -102,6 +119,11 @@ class TPTransformerEnsemble(TrajectoryModel):
     config_class = TransformerEnsembleParams
     trains_on_augmented = True
     config: TransformerEnsembleParams
+
+    def __init__(self, config: BaseModel | None = None) -> None:
+        super().__init__(config)
+        # the validation ADE (mm) of each candidate residual, after a choice was made
+        self.position_residual_scores_: dict[float, float] = {}
 
     def _fit(self, train: DemoSet, val: DemoSet | None, rng: np.random.Generator) -> None:
         ctx, n = self.fit_context, self.config.members
@@ -151,6 +173,41 @@ class TPTransformerEnsemble(TrajectoryModel):
                 for k, member in enumerate(self.members_):
                     log_history(self._member_live(k), member.history_)
         self.resumed_s_ = sum(m.resumed_s_ for m in self.members_)
+        self.position_residual_scores_ = {}
+        if self.config.choose_position_residual and val is not None and len(val):
+            self._choose_position_residual(val)
+            if ctx.live is not None:
+                ctx.live.log_metric("hull_position_residual", self.position_residual_, plot=False)
+
+    def _choose_position_residual(self, val: DemoSet) -> None:
+        """Every member's hull position residual set to the candidate whose ensemble
+        prediction of `val` (normalised, with trajectories) has the lowest protocol ADE."""
+        assert self.stats_ is not None
+        truth = val.to_world()
+        request = val.without_trajectories()
+        scores = {}
+        for residual in self.config.choose_position_residual:
+            self._set_position_residual(residual)
+            scores[residual] = task_mean_ade(self._to_units(self._predict(request), None), truth)
+        best = min(scores, key=scores.__getitem__)  # the first of equal scores
+        self._set_position_residual(best)
+        self.position_residual_scores_ = scores
+
+    def _set_position_residual(self, residual: float) -> None:
+        for member in self.members_:
+            hull = member.config.hull_projection
+            assert hull is not None  # the params check it
+            member.config = member.config.model_copy(
+                update={"hull_projection": hull.model_copy(update={"position_residual": residual})}
+            )
+
+    @property
+    def position_residual_(self) -> float | None:
+        """The chosen hull position residual (None: no choice was made)."""
+        if not self.position_residual_scores_:
+            return None
+        hull = self.members_[0].config.hull_projection
+        return None if hull is None else hull.position_residual
 
     def _member_live(self, k: int) -> _PrefixedLive:
         return _PrefixedLive(self.fit_context.live, f"member_{k}/")
@@ -163,9 +220,26 @@ class TPTransformerEnsemble(TrajectoryModel):
 
     def _save_state(self, directory: Path) -> None:
         for k, member in enumerate(self.members_):
-            member.save(directory / f"member_{k}")
+            member.save(directory / f"member_{k}")  # its config holds the chosen residual
+        choice = directory / HullChoiceRecord.FILE
+        if self.position_residual_ is not None:
+            scores = self.position_residual_scores_.items()
+            record = HullChoiceRecord(
+                position_residual=self.position_residual_,
+                candidates=[ResidualScore(position_residual=r, val_ade_mm=s) for r, s in scores],
+            )
+            io.write_record(record, choice)
+        elif choice.exists():  # a stale choice must not describe this model
+            choice.unlink()
 
     def _load_state(self, directory: Path) -> None:
         self.members_ = [
             TPTransformer.load(directory / f"member_{k}") for k in range(self.config.members)
         ]
+        choice = directory / HullChoiceRecord.FILE
+        self.position_residual_scores_ = {}
+        if choice.exists():
+            record = io.read_record(choice, HullChoiceRecord)
+            self.position_residual_scores_ = {
+                c.position_residual: c.val_ade_mm for c in record.candidates
+            }
