@@ -279,6 +279,13 @@ def test_the_hull_residual_is_chosen_on_the_validation_demos(tmp_path) -> None:
     fixed[0.0].save(tmp_path / "m")
     assert not (tmp_path / "m" / "hull_choice.json").exists()
     assert TPTransformerEnsemble.load(tmp_path / "m").position_residual_ is None
+    # without validation demos nothing is chosen, and the fit says so
+    with pytest.warns(UserWarning, match="choose_position_residual needs validation demos"):
+        alone = projected_ensemble(0.5, candidates).fit(
+            train, None, np.random.default_rng(3), FitContext(run_dir=tmp_path / "noval")
+        )
+    assert alone.position_residual_ is None
+    assert [m.config.hull_projection.position_residual for m in alone.members_] == [0.5] * 2  # type: ignore[union-attr]
 
 
 def test_a_residual_choice_needs_every_member_projected_and_distinct_candidates() -> None:

@@ -33,6 +33,7 @@ On few demos the hull holds less of a new scene's path, so a larger residual sui
 from __future__ import annotations
 
 import threading
+import warnings
 from collections.abc import Sequence
 from concurrent.futures import FIRST_EXCEPTION, ThreadPoolExecutor, wait
 from pathlib import Path
@@ -174,7 +175,14 @@ class TPTransformerEnsemble(TrajectoryModel):
                     log_history(self._member_live(k), member.history_)
         self.resumed_s_ = sum(m.resumed_s_ for m in self.members_)
         self.position_residual_scores_ = {}
-        if self.config.choose_position_residual and val is not None and len(val):
+        if self.config.choose_position_residual:
+            if val is None or not len(val):
+                warnings.warn(
+                    f"{self.name}: choose_position_residual needs validation demos, got none; "
+                    "the members keep their configured hull position residual",
+                    stacklevel=2,
+                )
+                return
             self._choose_position_residual(val)
             if ctx.live is not None:
                 ctx.live.log_metric("hull_position_residual", self.position_residual_, plot=False)
