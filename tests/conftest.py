@@ -15,6 +15,15 @@ import pytest
 os.environ.setdefault("DVC_NO_ANALYTICS", "1")
 
 
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """The modules with a `slow` (end-to-end) test run first, each in its own order. Under
+    `make test`'s pytest-xdist (`--dist loadfile`: a module stays on one worker, so its
+    module-scoped DVC repo is built once; `--no-loadscope-reorder` keeps this order) the
+    longest modules then start at once on different workers instead of one of them last."""
+    slow = {item.path for item in items if item.get_closest_marker("slow") is not None}
+    items.sort(key=lambda item: item.path not in slow)  # stable: False sorts first
+
+
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(1234)

@@ -374,6 +374,7 @@ def _stage_commands(dvc: dict, seed: int, models: list[str], runs: str) -> list[
     return out
 
 
+@pytest.mark.slow
 @needs_dataset
 def test_one_seed_end_to_end_in_a_temp_copy(tmp_path):
     """The benchmark's stage commands for 1 seed, fast models only (≤ ~60 s), outside the repo."""
