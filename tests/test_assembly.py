@@ -357,6 +357,7 @@ def _stage_commands(dvc: dict, seed: int, models: list[str], runs: str) -> list[
     """(wdir relative to benchmarks/assembly, cmd) of every stage of benchmarks/assembly/dvc.yaml
     for one seed, in DAG order, with the seed/model placeholders filled as DVC would."""
     out = []
+    variables = {f"${{{k}}}": str(v) for entry in dvc.get("vars", []) for k, v in entry.items()}
     for name, stage in dvc["stages"].items():
         body = stage.get("do", stage)
         items: list[dict[str, str]] = [{}]
@@ -365,7 +366,7 @@ def _stage_commands(dvc: dict, seed: int, models: list[str], runs: str) -> list[
         if "matrix" in stage:
             items = [{"${item.seed}": str(seed), "${item.model}": m} for m in models]
         for subs in items:
-            subs = {**subs, "${benchmark.runs}": runs}
+            subs = {**subs, **variables, "${benchmark.runs}": runs}
             wdir, cmd = body.get("wdir", "."), body["cmd"]
             for key, value in subs.items():
                 wdir, cmd = wdir.replace(key, value), cmd.replace(key, value)

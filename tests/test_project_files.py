@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import ast
+import functools
 import importlib.util
 import re
 from pathlib import Path
@@ -11,6 +11,7 @@ import pytest
 import yaml
 
 from schemas.params.sections import SECTIONS
+from tptraj.codedeps import code_closure, fingerprint_commands
 from tptraj.io import read_params_file
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -63,119 +64,117 @@ def test_dvc_stage_commands_point_at_modules() -> None:
 # --- every stage lists the code it runs ----------------------------------------------------
 
 DVC_FILES = [ROOT / "dvc.yaml", *sorted((ROOT / "benchmarks").glob("*/dvc.yaml"))]
-FIRST_PARTY = ("tptraj", "schemas", "stages")
+FINGERPRINT_COMMAND = "python -m stages.fingerprint"
 
 
-def _module_file(name: str, roots: list[Path]) -> Path | None:
-    for root in roots:
-        base = root.joinpath(*name.split("."))
-        for candidate in (base / "__init__.py", base.with_suffix(".py")):
-            if candidate.is_file():
-                return candidate.resolve()
-    return None
+@functools.cache
+def _closure(command: str, wdir: Path) -> frozenset[Path]:
+    return frozenset(code_closure(command, wdir))
 
 
-def _imported_names(path: Path, package: str) -> set[str]:
-    """Dotted names `path` imports anywhere (also inside functions): for `from a import b`
-    both `a` and `a.b`, since b may be a submodule. In a module that calls
-    `importlib.import_module`, every string constant of the form `tptraj.x.y` counts too
-    (the model registry names its modules so)."""
-    names: set[str] = set()
-    source = path.read_text()
-    dynamic = "importlib.import_module" in source
-    for node in ast.walk(ast.parse(source, str(path))):
-        if dynamic and isinstance(node, ast.Constant) and isinstance(node.value, str):
-            if node.value.split(".")[0] in FIRST_PARTY and re.fullmatch(r"[\w.]+", node.value):
-                names.add(node.value)
-        if isinstance(node, ast.Import):
-            names.update(alias.name for alias in node.names)
-        elif isinstance(node, ast.ImportFrom):
-            base = node.module or ""
-            if node.level:  # relative to the importing module's package
-                parent = package.split(".")[: len(package.split(".")) - node.level + 1]
-                base = ".".join([*parent, base] if base else parent)
-            names.add(base)
-            names.update(f"{base}.{alias.name}" for alias in node.names)
-    return names
+class _Stage:
+    """One instance of a dvc.yaml stage: `subs` fills its `${...}` (the file's `vars`, the
+    benchmark's runs folder, the foreach/matrix item); data paths from params stay unfilled."""
+
+    def __init__(self, dvc_file: Path, name: str, body: dict, subs: dict[str, str]) -> None:
+        def fill(text: str) -> str:
+            for key, value in subs.items():
+                text = text.replace(f"${{{key}}}", value)
+            return text
+
+        self.name, self.command = name, fill(str(body["cmd"]))
+        self.wdir = dvc_file.parent / fill(str(body.get("wdir", ".")))
+        assert "${" not in str(self.wdir), f"{dvc_file.name} stage {name}: wdir {self.wdir}"
+        deps = {(self.wdir / fill(d)).resolve() for d in body.get("deps", [])}
+        self.deps = {d for d in deps if "${" not in str(d)}
+        outs = [next(iter(o)) if isinstance(o, dict) else o for o in body.get("outs", [])]
+        self.outs = {(self.wdir / fill(o)).resolve() for o in outs}
+        self.code = _closure(self.command, self.wdir.resolve())
 
 
-def _runs_code(path: Path) -> bool:
-    """False for a module of only a docstring and constant assignments (a package's
-    `__init__.py` that imports nothing): changing it cannot change a stage's output."""
-    for stmt in ast.parse(path.read_text(), str(path)).body:
-        value = stmt.value if isinstance(stmt, ast.Expr | ast.Assign) else None
-        if not isinstance(value, ast.Constant):
-            return True
-    return False
-
-
-def _code_closure(command: str, wdir: Path) -> set[Path]:
-    """The first-party source files that `command` (python -m module / python script.py)
-    executes: imports followed transitively, with every parent package's __init__.py."""
-    module = re.search(r"python -m ([A-Za-z0-9_.]+)", command)
-    script = re.search(r"python (\S+\.py)", command)
-    assert module or script, f"not a python command: {command!r}"
-    roots = [ROOT]
-    todo: list[tuple[str, Path | None]] = []
-    if module:
-        todo.append((module.group(1), None))
-    else:
-        assert script is not None
-        script_path = (wdir / script.group(1)).resolve()
-        roots.append(script_path.parent)  # a script imports the modules beside it
-        todo.append(("", script_path))
-    seen: set[Path] = set()
-    while todo:
-        name, given = todo.pop()
-        path = given or _module_file(name, roots)
-        if path is None or path in seen:
-            continue
-        seen.add(path)
-        parts = name.split(".") if name else []
-        todo += [(".".join(parts[:i]), None) for i in range(1, len(parts))]
-        package = name if path.name == "__init__.py" else name.rpartition(".")[0]
-        for imported in _imported_names(path, package):
-            top = imported.split(".")[0]
-            if top in FIRST_PARTY or any(
-                (r / top).exists() or (r / f"{top}.py").exists() for r in roots[1:]
-            ):
-                todo.append((imported, None))
-    return {p for p in seen if _runs_code(p)}
-
-
-def _stage_bodies(dvc: dict) -> list[tuple[str, dict]]:
-    return [(name, stage.get("do", stage)) for name, stage in dvc["stages"].items()]
-
-
-def _stages_deps_and_code(dvc_file: Path) -> list[tuple[str, set[Path], set[Path]]]:
-    """Per stage of `dvc_file`: its name, its listed deps (resolved, `${...}` ones left out)
-    and the first-party files its command runs (`_code_closure`), wdir `${item}` taken as 0."""
+def _stages(dvc_file: Path) -> dict[str, list[_Stage]]:
+    """Every stage of `dvc_file`, each with one instance per item of its foreach or matrix (a
+    foreach over a dict keeps `${key}`, so `python -m stages.train ${key}` runs every model)."""
+    dvc = yaml.safe_load(dvc_file.read_text())
     params = read_params_file(dvc_file.parent / "params.yaml")
-    runs = str(params.get("benchmark", {}).get("runs", "runs"))
-    stages = []
-    for name, body in _stage_bodies(yaml.safe_load(dvc_file.read_text())):
-        wdir_text = str(body.get("wdir", ".")).replace("${benchmark.runs}", runs)
-        wdir = dvc_file.parent / re.sub(r"\$\{item[^}]*\}", "0", wdir_text)
-        assert "${" not in str(wdir), f"{dvc_file.name} stage {name}: wdir {wdir_text!r}"
-        deps = {(wdir / d).resolve() for d in body.get("deps", []) if "${" not in d}
-        stages.append((name, deps, _code_closure(str(body["cmd"]), wdir)))
+    subs = {"benchmark.runs": str(params.get("benchmark", {}).get("runs", "runs"))}
+    for entry in dvc.get("vars", []):
+        subs.update({k: str(v) for k, v in entry.items()} if isinstance(entry, dict) else {})
+
+    def resolve(value: object) -> list:
+        if isinstance(value, str) and value.startswith("${"):
+            node: object = params
+            for part in value[2:-1].split("."):
+                node = node[part]  # type: ignore[index]
+            return list(node)  # type: ignore[call-overload]
+        return list(value)  # type: ignore[call-overload]
+
+    stages: dict[str, list[_Stage]] = {}
+    for name, stage in dvc["stages"].items():
+        items: list[dict[str, str]] = [{}]
+        if isinstance(stage.get("foreach"), list | str):
+            values = resolve(stage["foreach"])
+            items = [{"item": str(v)} for v in values] if isinstance(values[0], int | str) else [{}]
+        if "matrix" in stage:
+            items = [{}]
+            for key, value in stage["matrix"].items():
+                items = [{**i, f"item.{key}": str(v)} for i in items for v in resolve(value)]
+        body = stage.get("do", stage)
+        stages[name] = [_Stage(dvc_file, name, body, {**subs, **item}) for item in items]
     return stages
+
+
+def _instances(dvc_file: Path) -> list[_Stage]:
+    return [instance for group in _stages(dvc_file).values() for instance in group]
+
+
+def _fingerprint_stage(dvc_file: Path) -> _Stage | None:
+    found = [s for s in _instances(dvc_file) if s.command.startswith(FINGERPRINT_COMMAND)]
+    assert len(found) <= 1, f"{dvc_file}: more than one fingerprint stage"
+    return found[0] if found else None
+
+
+def _fingerprints(fingerprint: _Stage) -> dict[Path, str]:
+    """{JSON the fingerprint stage writes: the command it covers}, from its command line."""
+    out_dir, *targets = fingerprint.command.split()[3:]
+    return {
+        (fingerprint.wdir / out_dir / f"{name}.json").resolve(): command
+        for target in targets
+        for name, command in fingerprint_commands(target).items()
+    }
+
+
+def _fingerprinted(stage: _Stage, fingerprint: _Stage | None) -> set[Path]:
+    """The files that `stage`'s fingerprint deps cover: the closure of each one's command, as
+    the fingerprint stage runs it."""
+    if fingerprint is None:
+        return set()
+    written = _fingerprints(fingerprint)
+    return {
+        f
+        for dep in stage.deps
+        if dep in written
+        for f in _closure(written[dep], fingerprint.wdir.resolve())
+    }
+
+
+def _covers(deps: set[Path], path: Path) -> bool:
+    return any(path == d or d in path.parents for d in deps)
 
 
 @pytest.mark.parametrize("dvc_file", DVC_FILES, ids=lambda p: str(p.relative_to(ROOT)))
 def test_dvc_stages_list_the_code_they_run(dvc_file: Path) -> None:
     """A stage reruns only when a listed dependency changes, so every first-party module its
-    command imports (transitively) must be listed, itself or its directory: a stage that
-    omits tptraj/io.py keeps a cached output after the writer changed."""
+    command imports (transitively) must be listed, itself or its directory, or be covered by a
+    fingerprint JSON it depends on: a stage that omits tptraj/io.py keeps a cached output
+    after the writer changed."""
+    fingerprint = _fingerprint_stage(dvc_file)
     unlisted: dict[str, list[str]] = {}
-    for name, deps, code in _stages_deps_and_code(dvc_file):
-        missing = sorted(
-            str(f.relative_to(ROOT))
-            for f in code
-            if not any(f == d or d in f.parents for d in deps)
-        )
+    for stage in _instances(dvc_file):
+        covered = stage.deps | _fingerprinted(stage, fingerprint)
+        missing = sorted(str(f.relative_to(ROOT)) for f in stage.code if not _covers(covered, f))
         if missing:
-            unlisted[name] = missing
+            unlisted[stage.name] = missing
     assert not unlisted, (
         f"{dvc_file.relative_to(ROOT)}: stages run code they do not list (nor a folder of it) "
         f"in their deps, so a change there would not rerun them: {unlisted}"
@@ -183,14 +182,59 @@ def test_dvc_stages_list_the_code_they_run(dvc_file: Path) -> None:
 
 
 @pytest.mark.parametrize("dvc_file", DVC_FILES, ids=lambda p: str(p.relative_to(ROOT)))
+def test_a_fingerprinted_stage_depends_on_its_own_commands_fingerprint(dvc_file: Path) -> None:
+    """And on no other: the JSON of another command would rerun it for that command's code
+    (and `test_dvc_stages_list_the_code_they_run` could miss the swap where the other
+    closure holds this one's)."""
+    fingerprint = _fingerprint_stage(dvc_file)
+    if fingerprint is None:
+        pytest.skip(f"{dvc_file.relative_to(ROOT)} has no fingerprint stage")
+    written = _fingerprints(fingerprint)
+    wrong = {}
+    for stage in _instances(dvc_file):
+        for dep in stage.deps & set(written):
+            if _closure(written[dep], fingerprint.wdir.resolve()) != stage.code:
+                wrong[stage.name] = f"{stage.command!r} depends on the JSON of {written[dep]!r}"
+        if stage.name != fingerprint.name and not stage.deps & set(written):
+            wrong[stage.name] = f"{stage.command!r} depends on no fingerprint"
+    assert not wrong, f"{dvc_file.relative_to(ROOT)}: {wrong}"
+
+
+@pytest.mark.parametrize("dvc_file", DVC_FILES, ids=lambda p: str(p.relative_to(ROOT)))
+def test_the_fingerprint_stage_reruns_when_any_fingerprinted_file_changes(dvc_file: Path) -> None:
+    """Its JSONs stand in for the files, so it must depend on all of them (folders will do:
+    its rerun takes seconds and rewrites only the JSONs whose closure changed) and write
+    them into an output."""
+    fingerprint = _fingerprint_stage(dvc_file)
+    if fingerprint is None:
+        pytest.skip(f"{dvc_file.relative_to(ROOT)} has no fingerprint stage")
+    written = _fingerprints(fingerprint)
+    assert all(_covers(fingerprint.outs, path) for path in written), fingerprint.outs
+    unlisted = sorted(
+        {
+            str(f.relative_to(ROOT))
+            for command in written.values()
+            for f in _closure(command, fingerprint.wdir.resolve())
+            if not _covers(fingerprint.deps, f)
+        }
+    )
+    assert not unlisted, f"the fingerprint stage does not depend on {unlisted}"
+
+
+@pytest.mark.parametrize("dvc_file", DVC_FILES, ids=lambda p: str(p.relative_to(ROOT)))
 def test_dvc_stages_list_only_the_schemas_they_import(dvc_file: Path) -> None:
     """The other way round, for `schemas/`: a stage lists exactly the schema files it runs
     (no folder), so changing one stage's params schema reruns only the stages that read it
-    (the assembly benchmark's 25 minutes are not spent on an unrelated schema)."""
+    (the assembly benchmark's 25 minutes are not spent on an unrelated schema). A foreach's
+    one list serves all its items, so it is held to their union. The fingerprint stage is the
+    exception: it depends on every source folder by design."""
     schemas_dir = ROOT / "schemas"
     extra: dict[str, list[str]] = {}
-    for name, deps, code in _stages_deps_and_code(dvc_file):
-        listed = {d for d in deps if d == schemas_dir or schemas_dir in d.parents}
+    for name, instances in _stages(dvc_file).items():
+        if instances[0].command.startswith(FINGERPRINT_COMMAND):
+            continue
+        code = set().union(*(s.code for s in instances))
+        listed = {d for d in instances[0].deps if d == schemas_dir or schemas_dir in d.parents}
         if listed - code:
             extra[name] = sorted(str(d.relative_to(ROOT)) for d in listed - code)
     assert not extra, (

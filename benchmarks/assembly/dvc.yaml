@@ -3,29 +3,34 @@
 # train@<model> -> evaluate -> score; then results (results.json + RESULTS.md) over all seeds.
 # Per-seed stages run in runs/<seed>/ (wdir) with the generated runs/<seed>/params.yaml, so
 # the shared stage scripts read their usual `params.yaml` and relative `paths` unchanged.
+# Each stage depends on its command's code through one fingerprint JSON (the md5 of every
+# first-party file the command runs, written by `fingerprint`) rather than a list of files:
+# DVC rewrites the whole dvc.lock after each of its 82 stages, and the lists made it 265 kB.
+vars:
+  - fingerprints: fingerprints
 stages:
+  fingerprint:
+    cmd: >-
+      python -m stages.fingerprint ${fingerprints} seed_params.py stages.import_poses
+      stages.filter stages.align stages.normalise stages.augment stages.train stages.evaluate
+      score.py make_results.py
+    deps:
+      - ../../tptraj
+      - ../../schemas
+      - ../../stages
+      - seed_params.py
+      - score.py
+      - make_results.py
+    outs:
+      - ${fingerprints}:
+          cache: false
+
   params:
     foreach: ${benchmark.seeds}
     do:
       cmd: python seed_params.py ${item}
       deps:
-        - seed_params.py
-        - ../../tptraj/benchmark.py
-        - ../../tptraj/geometry.py
-        - ../../tptraj/io.py
-        - ../../schemas/__init__.py
-        - ../../schemas/contract.py
-        - ../../schemas/demos.py
-        - ../../schemas/params/base.py
-        - ../../schemas/params/benchmark.py
-        - ../../schemas/params/evaluate.py
-        - ../../schemas/params/importer.py
-        - ../../schemas/params/perception.py
-        - ../../schemas/params/prep.py
-        - ../../schemas/params/sections.py
-        - ../../schemas/params/simulate.py
-        - ../../schemas/params/train.py
-        - ../../schemas/params/transformer.py
+        - ${fingerprints}/seed_params.py.json
       params: [benchmark, paths, scene, import_poses, filter, align, normalise, augment, train,
                evaluate, models]
       outs:
@@ -38,20 +43,8 @@ stages:
       wdir: ${benchmark.runs}/${item}
       cmd: python -m stages.import_poses
       deps:
+        - ../../${fingerprints}/stages.import_poses.json
         - ../../../../${import_poses.source}
-        - ../../../../stages/__init__.py
-        - ../../../../stages/import_poses.py
-        - ../../../../tptraj/importers.py
-        - ../../../../tptraj/data.py
-        - ../../../../tptraj/prep/normalise.py
-        - ../../../../tptraj/geometry.py
-        - ../../../../tptraj/io.py
-        - ../../../../schemas/__init__.py
-        - ../../../../schemas/contract.py
-        - ../../../../schemas/demos.py
-        - ../../../../schemas/params/base.py
-        - ../../../../schemas/params/importer.py
-        - ../../../../schemas/prep_reports.py
       params: [import_poses, paths.demos, paths.reports]
       outs:
         - ${paths.demos}
@@ -63,19 +56,8 @@ stages:
       wdir: ${benchmark.runs}/${item}
       cmd: python -m stages.filter
       deps:
+        - ../../${fingerprints}/stages.filter.json
         - ${paths.demos}
-        - ../../../../stages/__init__.py
-        - ../../../../stages/filter.py
-        - ../../../../tptraj/prep/outliers.py
-        - ../../../../tptraj/prep/normalise.py
-        - ../../../../tptraj/data.py
-        - ../../../../tptraj/io.py
-        - ../../../../schemas/__init__.py
-        - ../../../../schemas/contract.py
-        - ../../../../schemas/demos.py
-        - ../../../../schemas/params/base.py
-        - ../../../../schemas/params/prep.py
-        - ../../../../schemas/prep_reports.py
       params: [filter, paths.demos, paths.filtered, paths.reports]
       outs:
         - ${paths.filtered}
@@ -87,21 +69,8 @@ stages:
       wdir: ${benchmark.runs}/${item}
       cmd: python -m stages.align
       deps:
+        - ../../${fingerprints}/stages.align.json
         - ${paths.filtered}
-        - ../../../../stages/__init__.py
-        - ../../../../stages/align.py
-        - ../../../../tptraj/prep/align.py
-        - ../../../../tptraj/prep/dtw.py
-        - ../../../../tptraj/prep/normalise.py
-        - ../../../../tptraj/geometry.py
-        - ../../../../tptraj/data.py
-        - ../../../../tptraj/io.py
-        - ../../../../schemas/__init__.py
-        - ../../../../schemas/contract.py
-        - ../../../../schemas/demos.py
-        - ../../../../schemas/params/base.py
-        - ../../../../schemas/params/prep.py
-        - ../../../../schemas/prep_reports.py
       params: [align, paths.filtered, paths.aligned, paths.reports]
       outs:
         - ${paths.aligned}
@@ -113,18 +82,8 @@ stages:
       wdir: ${benchmark.runs}/${item}
       cmd: python -m stages.normalise
       deps:
+        - ../../${fingerprints}/stages.normalise.json
         - ${paths.aligned}
-        - ../../../../stages/__init__.py
-        - ../../../../stages/normalise.py
-        - ../../../../tptraj/prep/normalise.py
-        - ../../../../tptraj/data.py
-        - ../../../../tptraj/io.py
-        - ../../../../schemas/__init__.py
-        - ../../../../schemas/contract.py
-        - ../../../../schemas/demos.py
-        - ../../../../schemas/params/base.py
-        - ../../../../schemas/params/prep.py
-        - ../../../../schemas/prep_reports.py
       params: [normalise, paths.aligned, paths.normalised]
       outs:
         - ${paths.normalised}
@@ -135,20 +94,8 @@ stages:
       wdir: ${benchmark.runs}/${item}
       cmd: python -m stages.augment
       deps:
+        - ../../${fingerprints}/stages.augment.json
         - ${paths.normalised}
-        - ../../../../stages/__init__.py
-        - ../../../../stages/augment.py
-        - ../../../../tptraj/prep/augment.py
-        - ../../../../tptraj/prep/normalise.py
-        - ../../../../tptraj/geometry.py
-        - ../../../../tptraj/data.py
-        - ../../../../tptraj/io.py
-        - ../../../../schemas/__init__.py
-        - ../../../../schemas/contract.py
-        - ../../../../schemas/demos.py
-        - ../../../../schemas/params/base.py
-        - ../../../../schemas/params/prep.py
-        - ../../../../schemas/prep_reports.py
       params: [augment, scene, paths.normalised, paths.augmented]
       outs:
         - ${paths.augmented}
@@ -160,25 +107,9 @@ stages:
     wdir: ${benchmark.runs}/${item.seed}
     cmd: python -m stages.train ${item.model}
     deps:
+      - ../../${fingerprints}/stages.train-${item.model}.json
       - ${paths.normalised}
       - ${paths.augmented}
-      - ../../../../stages/__init__.py
-      - ../../../../stages/train.py
-      - ../../../../tptraj/models
-      - ../../../../tptraj/prep/normalise.py
-      - ../../../../tptraj/data.py
-      - ../../../../tptraj/geometry.py
-      - ../../../../tptraj/io.py
-      - ../../../../tptraj/metrics.py
-      - ../../../../schemas/__init__.py
-      - ../../../../schemas/contract.py
-      - ../../../../schemas/demos.py
-      - ../../../../schemas/params/base.py
-      - ../../../../schemas/params/baselines.py
-      - ../../../../schemas/params/train.py
-      - ../../../../schemas/params/transformer.py
-      - ../../../../schemas/prep_reports.py
-      - ../../../../schemas/runs.py
     params:
       - train
       - models.${item.model}
@@ -200,28 +131,10 @@ stages:
       wdir: ${benchmark.runs}/${item}
       cmd: python -m stages.evaluate
       deps:
+        - ../../${fingerprints}/stages.evaluate.json
         - ${paths.normalised}
         - ${paths.aligned}
         - ${paths.models}
-        - ../../../../stages/__init__.py
-        - ../../../../stages/evaluate.py
-        - ../../../../tptraj/metrics.py
-        - ../../../../tptraj/plots.py
-        - ../../../../tptraj/models
-        - ../../../../tptraj/prep/normalise.py
-        - ../../../../tptraj/data.py
-        - ../../../../tptraj/geometry.py
-        - ../../../../tptraj/io.py
-        - ../../../../schemas/__init__.py
-        - ../../../../schemas/contract.py
-        - ../../../../schemas/demos.py
-        - ../../../../schemas/eval.py
-        - ../../../../schemas/params/base.py
-        - ../../../../schemas/params/baselines.py
-        - ../../../../schemas/params/evaluate.py
-        - ../../../../schemas/params/transformer.py
-        - ../../../../schemas/prep_reports.py
-        - ../../../../schemas/runs.py
       params: [evaluate, models, paths.normalised, paths.aligned, paths.models, paths.eval]
       outs:
         - ${paths.eval}
@@ -232,26 +145,9 @@ stages:
       wdir: ${benchmark.runs}/${item}
       cmd: python ../../score.py
       deps:
+        - ../../${fingerprints}/score.py.json
         - ${paths.demos}
         - ${paths.models}
-        - ../../score.py
-        - ../../../../tptraj/benchmark.py
-        - ../../../../tptraj/models
-        - ../../../../tptraj/prep/normalise.py
-        - ../../../../tptraj/data.py
-        - ../../../../tptraj/geometry.py
-        - ../../../../tptraj/io.py
-        - ../../../../tptraj/metrics.py
-        - ../../../../schemas/__init__.py
-        - ../../../../schemas/contract.py
-        - ../../../../schemas/demos.py
-        - ../../../../schemas/params/base.py
-        - ../../../../schemas/params/baselines.py
-        - ../../../../schemas/params/benchmark.py
-        - ../../../../schemas/params/importer.py
-        - ../../../../schemas/params/transformer.py
-        - ../../../../schemas/prep_reports.py
-        - ../../../../schemas/runs.py
       params: [benchmark.models, import_poses.assembly, paths.demos, paths.models,
                paths.reports]
       outs:
@@ -261,20 +157,8 @@ stages:
   results:
     cmd: python make_results.py
     deps:
+      - ${fingerprints}/make_results.py.json
       - ${benchmark.runs}
-      - make_results.py
-      - ../../tptraj/benchmark.py
-      - ../../tptraj/importers.py
-      - ../../tptraj/geometry.py
-      - ../../tptraj/io.py
-      - ../../schemas/__init__.py
-      - ../../schemas/contract.py
-      - ../../schemas/demos.py
-      - ../../schemas/params/base.py
-      - ../../schemas/params/benchmark.py
-      - ../../schemas/params/importer.py
-      - ../../schemas/params/transformer.py
-      - ../../schemas/runs.py
       - ../../${import_poses.source}/published_results.json
       - ../../${import_poses.source}/splits.json
     params: [benchmark, import_poses.source, paths.reports, models]

@@ -1,0 +1,44 @@
+"""Stage fingerprint: per stage command, the md5 of every first-party source file it runs.
+
+    python -m stages.fingerprint OUT_DIR TARGET [TARGET ...]
+
+A TARGET is a module run with `python -m` (`stages.filter`) or a script beside the working
+directory (`score.py`); `stages.train` stands for one command per registered model. For each
+command, writes `OUT_DIR/<name>.json` (`tptraj.codedeps.fingerprint_commands` names them:
+`stages.filter.json`, `score.py.json`, `stages.train-tpgmm.json`):
+`{"command": ..., "files": {path relative to the working directory: md5}}`, the files being
+`tptraj.codedeps.code_closure` of the command. A stage that depends on that JSON instead of
+listing the files reruns exactly when one of them changes; the fingerprint stage itself
+depends on the source folders, and its rerun (a few seconds) rewrites only the JSONs whose
+closure changed, so DVC reruns only their stages.
+"""
+
+from __future__ import annotations
+
+import re
+import sys
+from pathlib import Path
+
+from tptraj import io
+from tptraj.codedeps import code_closure, fingerprint, fingerprint_commands
+
+
+def main(argv: list[str]) -> None:
+    if len(argv) < 2:
+        raise SystemExit("usage: python -m stages.fingerprint OUT_DIR TARGET [TARGET ...]")
+    out_dir, targets = Path(argv[0]), argv[1:]
+    cwd = Path.cwd()
+    for target in targets:
+        if not re.fullmatch(r"[A-Za-z0-9_.]+", target):
+            raise SystemExit(
+                f"stages.fingerprint: TARGET must be a module or a script name beside the "
+                f"working directory (letters, digits, '_', '.'), got {target!r}"
+            )
+        for name, command in fingerprint_commands(target).items():
+            files = fingerprint(code_closure(command, cwd), cwd)
+            io.write_json({"command": command, "files": files}, out_dir / f"{name}.json")
+            print(f"fingerprint: {name}: {len(files)} files")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
