@@ -146,3 +146,55 @@ def test_the_stage_refuses_a_target_that_is_not_a_name(
         fingerprint_stage.main(["prints", "../x.py"])
     with pytest.raises(SystemExit, match="usage"):
         fingerprint_stage.main(["prints"])
+
+
+def _run(args: list[str], cwd: Path) -> str:
+    env = {
+        **os.environ,
+        "DVC_NO_ANALYTICS": "1",
+        "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}",
+    }
+    done = subprocess.run(args, cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, f"{' '.join(args)} failed:\n{done.stdout}\n{done.stderr}"
+    return done.stdout + done.stderr
+
+
+FINGERPRINTED_DAG = """
+stages:
+  fingerprint:
+    cmd: python -m stages.fingerprint fingerprints a.py b.py
+    deps: [a.py, b.py, helper_a.py, helper_b.py]
+    outs:
+      - fingerprints:
+          cache: false
+  a:
+    cmd: python a.py
+    deps: [fingerprints/a.py.json]
+    outs: [a.txt]
+  b:
+    cmd: python b.py
+    deps: [fingerprints/b.py.json]
+    outs: [b.txt]
+"""
+
+
+@pytest.mark.slow
+def test_dvc_reruns_only_the_stage_whose_fingerprinted_code_changed(tmp_path: Path) -> None:
+    """Through DVC itself: the stages depend on files inside the fingerprint stage's output
+    folder, and an edit to b's helper reruns the fingerprint stage and b, not a."""
+    for name in ("a", "b"):
+        (tmp_path / f"helper_{name}.py").write_text(f"TEXT = {name!r}\n")
+        (tmp_path / f"{name}.py").write_text(
+            f"from helper_{name} import TEXT\nopen('{name}.txt', 'w').write(TEXT)\n"
+        )
+    (tmp_path / "dvc.yaml").write_text(FINGERPRINTED_DAG)
+    _run(["git", "init", "-q"], tmp_path)
+    _run([sys.executable, "-m", "dvc", "init", "-q"], tmp_path)
+    first = _run([sys.executable, "-m", "dvc", "repro"], tmp_path)
+    assert all(f"Running stage '{s}'" in first for s in ("fingerprint", "a", "b")), first
+
+    (tmp_path / "helper_b.py").write_text("TEXT = 'b, changed'\n")
+    second = _run([sys.executable, "-m", "dvc", "repro"], tmp_path)
+    assert "Running stage 'fingerprint'" in second and "Running stage 'b'" in second, second
+    assert "Running stage 'a'" not in second, second
+    assert (tmp_path / "b.txt").read_text() == "b, changed"

@@ -65,8 +65,11 @@ def imported_names(path: Path, package: str, dynamic_names: bool = True) -> set[
 
 
 def runs_code(path: Path) -> bool:
-    """False for a module of only a docstring and constant assignments (a package's
-    `__init__.py` that imports nothing): changing it cannot change a stage's output."""
+    """False for a package's `__init__.py` of only a docstring and constant assignments (a
+    package marker): changing it cannot change a stage's output. Any other module counts,
+    constants alone included, since its importers read them."""
+    if path.name != "__init__.py":
+        return True
     for stmt in ast.parse(path.read_text(encoding="utf-8"), str(path)).body:
         value = stmt.value if isinstance(stmt, ast.Expr | ast.Assign) else None
         if not isinstance(value, ast.Constant):
