@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from stages import fingerprint as fingerprint_stage
+from tests.test_pipeline_e2e import run
 from tptraj import io
 from tptraj.codedeps import PROJECT_ROOT, code_closure, fingerprint, runs_code
 from tptraj.models.registry import MODULES as MODEL_MODULES
@@ -148,17 +149,6 @@ def test_the_stage_refuses_a_target_that_is_not_a_name(
         fingerprint_stage.main(["prints"])
 
 
-def _run(args: list[str], cwd: Path) -> str:
-    env = {
-        **os.environ,
-        "DVC_NO_ANALYTICS": "1",
-        "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}",
-    }
-    done = subprocess.run(args, cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
-    assert done.returncode == 0, f"{' '.join(args)} failed:\n{done.stdout}\n{done.stderr}"
-    return done.stdout + done.stderr
-
-
 FINGERPRINTED_DAG = """
 stages:
   fingerprint:
@@ -188,13 +178,13 @@ def test_dvc_reruns_only_the_stage_whose_fingerprinted_code_changed(tmp_path: Pa
             f"from helper_{name} import TEXT\nopen('{name}.txt', 'w').write(TEXT)\n"
         )
     (tmp_path / "dvc.yaml").write_text(FINGERPRINTED_DAG)
-    _run(["git", "init", "-q"], tmp_path)
-    _run([sys.executable, "-m", "dvc", "init", "-q"], tmp_path)
-    first = _run([sys.executable, "-m", "dvc", "repro"], tmp_path)
+    run(["git", "init", "-q"], tmp_path)
+    run([sys.executable, "-m", "dvc", "init", "-q"], tmp_path)
+    first = run([sys.executable, "-m", "dvc", "repro"], tmp_path)
     assert all(f"Running stage '{s}'" in first for s in ("fingerprint", "a", "b")), first
 
     (tmp_path / "helper_b.py").write_text("TEXT = 'b, changed'\n")
-    second = _run([sys.executable, "-m", "dvc", "repro"], tmp_path)
+    second = run([sys.executable, "-m", "dvc", "repro"], tmp_path)
     assert "Running stage 'fingerprint'" in second and "Running stage 'b'" in second, second
     assert "Running stage 'a'" not in second, second
     assert (tmp_path / "b.txt").read_text() == "b, changed"
