@@ -13,7 +13,7 @@ import pytest
 from stages import fingerprint as fingerprint_stage
 from tests.test_pipeline_e2e import run
 from tptraj import io
-from tptraj.codedeps import PROJECT_ROOT, code_closure, fingerprint, runs_code
+from tptraj.codedeps import FIRST_PARTY, PROJECT_ROOT, code_closure, fingerprint, runs_code
 from tptraj.models.registry import MODULES as MODEL_MODULES
 
 
@@ -56,7 +56,7 @@ get_model_class(sys.argv[1])
 import stages.train
 for module in list(sys.modules.values()):
     path = getattr(module, "__file__", None) or ""
-    if path.startswith(sys.argv[2]):
+    if any(path.startswith(f"{sys.argv[2]}{package}/") for package in sys.argv[3:]):
         print(path)
 """
 
@@ -67,7 +67,7 @@ def test_the_closure_holds_every_module_a_train_stage_loads(model: str) -> None:
     has its model class (the static closure also has what runs only inside fit)."""
     root = str(PROJECT_ROOT) + os.sep
     done = subprocess.run(
-        [sys.executable, "-c", _LOADED, model, root],
+        [sys.executable, "-c", _LOADED, model, root, *FIRST_PARTY],
         capture_output=True,
         text=True,
         check=True,
