@@ -65,6 +65,7 @@ def test_dvc_stage_commands_point_at_modules() -> None:
 
 DVC_FILES = [ROOT / "dvc.yaml", *sorted((ROOT / "benchmarks").glob("*/dvc.yaml"))]
 FINGERPRINT_COMMAND = "python -m stages.fingerprint"
+FINGERPRINTED_DVC_FILES = [f for f in DVC_FILES if FINGERPRINT_COMMAND in f.read_text()]
 
 
 @functools.cache
@@ -181,14 +182,15 @@ def test_dvc_stages_list_the_code_they_run(dvc_file: Path) -> None:
     )
 
 
-@pytest.mark.parametrize("dvc_file", DVC_FILES, ids=lambda p: str(p.relative_to(ROOT)))
+@pytest.mark.parametrize(
+    "dvc_file", FINGERPRINTED_DVC_FILES, ids=lambda p: str(p.relative_to(ROOT))
+)
 def test_a_fingerprinted_stage_depends_on_its_own_commands_fingerprint(dvc_file: Path) -> None:
     """And on no other: the JSON of another command would rerun it for that command's code
     (and `test_dvc_stages_list_the_code_they_run` could miss the swap where the other
     closure holds this one's)."""
     fingerprint = _fingerprint_stage(dvc_file)
-    if fingerprint is None:
-        pytest.skip(f"{dvc_file.relative_to(ROOT)} has no fingerprint stage")
+    assert fingerprint is not None
     written = _fingerprints(fingerprint)
     wrong = {}
     for stage in _instances(dvc_file):
@@ -200,14 +202,15 @@ def test_a_fingerprinted_stage_depends_on_its_own_commands_fingerprint(dvc_file:
     assert not wrong, f"{dvc_file.relative_to(ROOT)}: {wrong}"
 
 
-@pytest.mark.parametrize("dvc_file", DVC_FILES, ids=lambda p: str(p.relative_to(ROOT)))
+@pytest.mark.parametrize(
+    "dvc_file", FINGERPRINTED_DVC_FILES, ids=lambda p: str(p.relative_to(ROOT))
+)
 def test_the_fingerprint_stage_reruns_when_any_fingerprinted_file_changes(dvc_file: Path) -> None:
     """Its JSONs stand in for the files, so it must depend on all of them (folders will do:
     its rerun takes seconds and rewrites only the JSONs whose closure changed) and write
     them into an output."""
     fingerprint = _fingerprint_stage(dvc_file)
-    if fingerprint is None:
-        pytest.skip(f"{dvc_file.relative_to(ROOT)} has no fingerprint stage")
+    assert fingerprint is not None
     written = _fingerprints(fingerprint)
     assert all(_covers(fingerprint.outs, path) for path in written), fingerprint.outs
     unlisted = sorted(
