@@ -24,7 +24,7 @@ from typing import Any
 from dvc.utils.serialize import load_yaml, modify_yaml
 
 from tptraj.cli import positive_int
-from tptraj.codedeps import PROJECT_ROOT, code_closure, fingerprint_commands
+from tptraj.codedeps import PROJECT_ROOT, code_closure, fingerprint_stage_commands
 
 BENCH = PROJECT_ROOT / "benchmarks" / "assembly"
 
@@ -32,11 +32,9 @@ BENCH = PROJECT_ROOT / "benchmarks" / "assembly"
 def fingerprinted_files(lock: dict[str, Any]) -> dict[str, list[Path]]:
     """{fingerprint JSON name: the files of its command's closure}, from the fingerprint
     stage's command in `lock`."""
-    _, _, _, _, *targets = str(lock["stages"]["fingerprint"]["cmd"]).split()
+    _, commands = fingerprint_stage_commands(str(lock["stages"]["fingerprint"]["cmd"]))
     return {
-        f"{name}.json": sorted(code_closure(command, BENCH))
-        for target in targets
-        for name, command in fingerprint_commands(target).items()
+        f"{name}.json": sorted(code_closure(command, BENCH)) for name, command in commands.items()
     }
 
 

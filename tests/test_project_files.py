@@ -11,7 +11,7 @@ import pytest
 import yaml
 
 from schemas.params.sections import SECTIONS
-from tptraj.codedeps import code_closure, fingerprint_commands
+from tptraj.codedeps import FINGERPRINT_COMMAND, code_closure, fingerprint_stage_commands
 from tptraj.io import read_params_file
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -64,7 +64,6 @@ def test_dvc_stage_commands_point_at_modules() -> None:
 # --- every stage lists the code it runs ----------------------------------------------------
 
 DVC_FILES = [ROOT / "dvc.yaml", *sorted((ROOT / "benchmarks").glob("*/dvc.yaml"))]
-FINGERPRINT_COMMAND = "python -m stages.fingerprint"
 FINGERPRINTED_DVC_FILES = [f for f in DVC_FILES if FINGERPRINT_COMMAND in f.read_text()]
 
 
@@ -135,27 +134,16 @@ def _fingerprint_stage(dvc_file: Path) -> _Stage | None:
     return found[0] if found else None
 
 
-def _fingerprints(fingerprint: _Stage) -> dict[Path, str]:
-    """{JSON the fingerprint stage writes: the command it covers}, from its command line."""
-    out_dir, *targets = fingerprint.command.split()[3:]
-    return {
-        (fingerprint.wdir / out_dir / f"{name}.json").resolve(): command
-        for target in targets
-        for name, command in fingerprint_commands(target).items()
-    }
-
-
-def _fingerprinted(stage: _Stage, fingerprint: _Stage | None) -> set[Path]:
-    """The files that `stage`'s fingerprint deps cover: the closure of each one's command, as
-    the fingerprint stage runs it."""
+def _fingerprints(fingerprint: _Stage | None) -> dict[Path, frozenset[Path]]:
+    """{JSON the fingerprint stage writes: the files it covers, the closure of its command as
+    the fingerprint stage runs it}, from the stage's command line; none without the stage."""
     if fingerprint is None:
-        return set()
-    written = _fingerprints(fingerprint)
+        return {}
+    out_dir, commands = fingerprint_stage_commands(fingerprint.command)
+    wdir = fingerprint.wdir.resolve()
     return {
-        f
-        for dep in stage.deps
-        if dep in written
-        for f in _closure(written[dep], fingerprint.wdir.resolve())
+        (wdir / out_dir / f"{name}.json").resolve(): _closure(command, wdir)
+        for name, command in commands.items()
     }
 
 
@@ -169,10 +157,10 @@ def test_dvc_stages_list_the_code_they_run(dvc_file: Path) -> None:
     command imports (transitively) must be listed, itself or its directory, or be covered by a
     fingerprint JSON it depends on: a stage that omits tptraj/io.py keeps a cached output
     after the writer changed."""
-    fingerprint = _fingerprint_stage(dvc_file)
+    written = _fingerprints(_fingerprint_stage(dvc_file))
     unlisted: dict[str, list[str]] = {}
     for stage in _instances(dvc_file):
-        covered = stage.deps | _fingerprinted(stage, fingerprint)
+        covered = stage.deps.union(*(written[dep] for dep in stage.deps & set(written)))
         missing = sorted(str(f.relative_to(ROOT)) for f in stage.code if not _covers(covered, f))
         if missing:
             unlisted[stage.name] = missing
@@ -195,8 +183,8 @@ def test_a_fingerprinted_stage_depends_on_its_own_commands_fingerprint(dvc_file:
     wrong = {}
     for stage in _instances(dvc_file):
         for dep in stage.deps & set(written):
-            if _closure(written[dep], fingerprint.wdir.resolve()) != stage.code:
-                wrong[stage.name] = f"{stage.command!r} depends on the JSON of {written[dep]!r}"
+            if written[dep] != stage.code:
+                wrong[stage.name] = f"{stage.command!r} depends on {dep.name}"
         if stage.name != fingerprint.name and not stage.deps & set(written):
             wrong[stage.name] = f"{stage.command!r} depends on no fingerprint"
     assert not wrong, f"{dvc_file.relative_to(ROOT)}: {wrong}"
@@ -216,8 +204,8 @@ def test_the_fingerprint_stage_reruns_when_any_fingerprinted_file_changes(dvc_fi
     unlisted = sorted(
         {
             str(f.relative_to(ROOT))
-            for command in written.values()
-            for f in _closure(command, fingerprint.wdir.resolve())
+            for files in written.values()
+            for f in files
             if not _covers(fingerprint.deps, f)
         }
     )

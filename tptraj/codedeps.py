@@ -29,6 +29,8 @@ from tptraj.models.registry import MODULES as MODEL_MODULES
 
 FIRST_PARTY = ("tptraj", "schemas", "stages")
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
+TRAIN_MODULE = "stages.train"  # `python -m stages.train <model>`
+FINGERPRINT_COMMAND = "python -m stages.fingerprint"
 
 
 def _module_file(name: str, roots: list[Path]) -> Path | None:
@@ -81,7 +83,7 @@ def _model_module(command: str) -> str | None:
     """The model module `python -m stages.train <model>` imports, if <model> is registered."""
     words = shlex.split(command)
     for i, word in enumerate(words[:-2]):
-        if word == "-m" and words[i + 1] == "stages.train":
+        if word == "-m" and words[i + 1] == TRAIN_MODULE:
             return MODEL_MODULES.get(words[i + 2])
     return None
 
@@ -148,6 +150,17 @@ def fingerprint_commands(target: str) -> dict[str, str]:
     `stages.train`, which gets one per registered model (`stages.train-tpgmm`)."""
     if target.endswith(".py"):
         return {target: f"python {target}"}
-    if target == "stages.train":
+    if target == TRAIN_MODULE:
         return {f"{target}-{name}": f"python -m {target} {name}" for name in sorted(MODEL_MODULES)}
     return {target: f"python -m {target}"}
+
+
+def fingerprint_stage_commands(stage_command: str) -> tuple[str, dict[str, str]]:
+    """(OUT_DIR, {fingerprint name: the command it covers}) of a fingerprint stage's command
+    line, `python -m stages.fingerprint OUT_DIR TARGET...`, as the stage will write them."""
+    if not stage_command.startswith(FINGERPRINT_COMMAND):
+        raise ValueError(
+            f"stage_command: expected {FINGERPRINT_COMMAND!r} ..., got {stage_command!r}"
+        )
+    out_dir, *targets = stage_command[len(FINGERPRINT_COMMAND) :].split()
+    return out_dir, {name: cmd for t in targets for name, cmd in fingerprint_commands(t).items()}
