@@ -1,19 +1,28 @@
+# The default DAG on the embedded synthetic lab: `dvc repro` from the project root.
+# Each stage depends on its command's code through one fingerprint JSON, the md5 of every
+# first-party file the command runs (written by the first stage, `fingerprint`; see
+# `fingerprints/<command>.json` after a run), rather than a hand-kept list of files: an edit
+# reruns exactly the stages whose code it touches, and `train@<model>` depends on its own
+# model's module only, so editing one baseline does not retrain the transformer.
+vars:
+  - fingerprints: fingerprints
 stages:
+  fingerprint:
+    cmd: >-
+      python -m stages.fingerprint ${fingerprints} stages.simulate stages.triangulate
+      stages.fit_poses stages.filter stages.align stages.normalise stages.augment stages.train
+      stages.evaluate
+    deps:
+      - tptraj
+      - schemas
+      - stages
+    outs:
+      # cached like any output, so that `dvc pull` restores it and a pulled clone is up to date
+      - ${fingerprints}
   simulate:
     cmd: python -m stages.simulate
     deps:
-      - stages/__init__.py
-      - stages/simulate.py
-      - tptraj/sim
-      - tptraj/geometry.py
-      - tptraj/io.py
-      - tptraj/opencv_json.py
-      - schemas/__init__.py
-      - schemas/contract.py
-      - schemas/demos.py
-      - schemas/params/base.py
-      - schemas/params/simulate.py
-      - schemas/truth.py
+      - ${fingerprints}/stages.simulate.json
     params:
       - simulate
       - scene.up_axis
@@ -29,19 +38,7 @@ stages:
   triangulate:
     cmd: python -m stages.triangulate
     deps:
-      - stages/__init__.py
-      - stages/triangulate.py
-      - tptraj/perception
-      - tptraj/geometry.py
-      - tptraj/io.py
-      - tptraj/opencv_json.py
-      - schemas/__init__.py
-      - schemas/contract.py
-      - schemas/demos.py
-      - schemas/markers.py
-      - schemas/params/base.py
-      - schemas/params/perception.py
-      - schemas/perception_reports.py
+      - ${fingerprints}/stages.triangulate.json
       - ${paths.raw}
     params:
       - triangulate
@@ -53,22 +50,7 @@ stages:
   fit_poses:
     cmd: python -m stages.fit_poses
     deps:
-      - stages/__init__.py
-      - stages/fit_poses.py
-      - tptraj/perception
-      - tptraj/data.py
-      - tptraj/prep/normalise.py
-      - tptraj/geometry.py
-      - tptraj/io.py
-      - tptraj/opencv_json.py
-      - schemas/__init__.py
-      - schemas/contract.py
-      - schemas/demos.py
-      - schemas/markers.py
-      - schemas/params/base.py
-      - schemas/params/perception.py
-      - schemas/perception_reports.py
-      - schemas/prep_reports.py
+      - ${fingerprints}/stages.fit_poses.json
       - ${paths.markers}
       - ${paths.raw}
     params:
@@ -81,18 +63,7 @@ stages:
   filter:
     cmd: python -m stages.filter
     deps:
-      - stages/__init__.py
-      - stages/filter.py
-      - tptraj/prep/outliers.py
-      - tptraj/prep/normalise.py
-      - tptraj/data.py
-      - tptraj/io.py
-      - schemas/__init__.py
-      - schemas/contract.py
-      - schemas/demos.py
-      - schemas/params/base.py
-      - schemas/params/prep.py
-      - schemas/prep_reports.py
+      - ${fingerprints}/stages.filter.json
       - ${paths.demos}
       # perception's flagged demos; the filter treats a missing file as "none flagged"
       - ${paths.reports}/perception.json
@@ -106,20 +77,7 @@ stages:
   align:
     cmd: python -m stages.align
     deps:
-      - stages/__init__.py
-      - stages/align.py
-      - tptraj/prep/align.py
-      - tptraj/prep/dtw.py
-      - tptraj/prep/normalise.py
-      - tptraj/geometry.py
-      - tptraj/data.py
-      - tptraj/io.py
-      - schemas/__init__.py
-      - schemas/contract.py
-      - schemas/demos.py
-      - schemas/params/base.py
-      - schemas/params/prep.py
-      - schemas/prep_reports.py
+      - ${fingerprints}/stages.align.json
       - ${paths.filtered}
     params:
       - align
@@ -131,17 +89,7 @@ stages:
   normalise:
     cmd: python -m stages.normalise
     deps:
-      - stages/__init__.py
-      - stages/normalise.py
-      - tptraj/prep/normalise.py
-      - tptraj/data.py
-      - tptraj/io.py
-      - schemas/__init__.py
-      - schemas/contract.py
-      - schemas/demos.py
-      - schemas/params/base.py
-      - schemas/params/prep.py
-      - schemas/prep_reports.py
+      - ${fingerprints}/stages.normalise.json
       - ${paths.aligned}
     params:
       - normalise
@@ -150,19 +98,7 @@ stages:
   augment:
     cmd: python -m stages.augment
     deps:
-      - stages/__init__.py
-      - stages/augment.py
-      - tptraj/prep/augment.py
-      - tptraj/prep/normalise.py
-      - tptraj/geometry.py
-      - tptraj/data.py
-      - tptraj/io.py
-      - schemas/__init__.py
-      - schemas/contract.py
-      - schemas/demos.py
-      - schemas/params/base.py
-      - schemas/params/prep.py
-      - schemas/prep_reports.py
+      - ${fingerprints}/stages.augment.json
       - ${paths.normalised}
     params:
       - augment
@@ -171,30 +107,14 @@ stages:
       - ${paths.augmented}
   train:
     # train@<model> for every entry of params `models`; a model refits when its own entry,
-    # `train`, the code or the data change. Every model writes all three outputs: the fitted
+    # `train`, its own code (stages.train-<model>.json) or the data change. Every model writes all three outputs: the fitted
     # model, its checkpoint dir (persist: an interrupted run resumes; run.json for all) and
     # its DVCLive dir (per-epoch curves of iterative models, the fit time of one-shot ones).
     foreach: ${models}
     do:
       cmd: python -m stages.train ${key}
       deps:
-        - stages/__init__.py
-        - stages/train.py
-        - tptraj/models
-        - tptraj/prep/normalise.py
-        - tptraj/data.py
-        - tptraj/geometry.py
-        - tptraj/io.py
-        - tptraj/metrics.py
-        - schemas/__init__.py
-        - schemas/contract.py
-        - schemas/demos.py
-        - schemas/params/base.py
-        - schemas/params/baselines.py
-        - schemas/params/train.py
-        - schemas/params/transformer.py
-        - schemas/prep_reports.py
-        - schemas/runs.py
+        - ${fingerprints}/stages.train-${key}.json
         - ${paths.normalised}
         - ${paths.augmented}
       params:
@@ -218,25 +138,7 @@ stages:
     # the request); scored against the DTW-aligned world-unit trajectories
     cmd: python -m stages.evaluate
     deps:
-      - stages/__init__.py
-      - stages/evaluate.py
-      - tptraj/metrics.py
-      - tptraj/plots.py
-      - tptraj/models
-      - tptraj/prep/normalise.py
-      - tptraj/data.py
-      - tptraj/geometry.py
-      - tptraj/io.py
-      - schemas/__init__.py
-      - schemas/contract.py
-      - schemas/demos.py
-      - schemas/eval.py
-      - schemas/params/base.py
-      - schemas/params/baselines.py
-      - schemas/params/evaluate.py
-      - schemas/params/transformer.py
-      - schemas/prep_reports.py
-      - schemas/runs.py
+      - ${fingerprints}/stages.evaluate.json
       - ${paths.models}
       - ${paths.normalised}
       - ${paths.aligned}

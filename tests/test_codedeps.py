@@ -155,8 +155,7 @@ stages:
     cmd: python -m stages.fingerprint fingerprints a.py b.py
     deps: [a.py, b.py, helper_a.py, helper_b.py]
     outs:
-      - fingerprints:
-          cache: false
+      - fingerprints
   a:
     cmd: python a.py
     deps: [fingerprints/a.py.json]

@@ -50,6 +50,12 @@ def dvc(*args: str, cwd: Path) -> str:
     return run([sys.executable, "-m", "dvc", *args], cwd)
 
 
+def stages_run(dvc_output: str) -> set[str]:
+    """The stages a `dvc repro` / `dvc exp run` ran, from its "Running stage '<name>':" lines."""
+    lines = dvc_output.splitlines()
+    return {line.split("'")[1] for line in lines if line.startswith("Running stage")}
+
+
 def git(*args: str, cwd: Path) -> str:
     return run(["git", *args], cwd)
 
@@ -137,10 +143,29 @@ def test_a_train_param_reruns_only_train_and_evaluate_and_plots_draw_the_curves(
         dvc("repro", cwd=tiny_project)
     seed = yaml.safe_load((tiny_project / "params.yaml").read_text())["train"]["seed"]
     out = dvc("exp", "run", "-S", f"train.seed={seed + 1}", cwd=tiny_project)
-    ran = {line.split("'")[1] for line in out.splitlines() if line.startswith("Running stage")}
+    ran = stages_run(out)
     models = yaml.safe_load((tiny_project / "params.yaml").read_text())["models"]
     assert ran == {f"train@{name}" for name in models} | {"evaluate"}, out
     dvc("plots", "show", "-o", "plots_html", cwd=tiny_project)
     html = (tiny_project / "plots_html" / "index.html").read_text()
     for curve in ("dvclive/tp_transformer/plots/metrics", "val_ade_mm", "train_loss"):
         assert curve in html, f"dvc plots show: no {curve} in index.html"
+
+
+def test_an_edit_to_one_models_code_refits_only_that_model(tiny_project: Path) -> None:
+    """`train@<model>` depends on its own model's code (fingerprints/stages.train-<model>.json),
+    not on every model's: editing TP-ProMP's module refits TP-ProMP and re-evaluates, and
+    neither the transformer nor the data stages rerun; nor do they when the edit is undone."""
+    if not (tiny_project / "dvc.lock").exists():
+        dvc("repro", cwd=tiny_project)
+    module = tiny_project / "tptraj" / "models" / "tppromp.py"
+    original = module.read_text()
+    module.write_text(original + "\n# an edit that changes no behaviour\n")
+    try:
+        edited = dvc("repro", cwd=tiny_project)
+    finally:
+        module.write_text(original)
+    assert stages_run(edited) == {"fingerprint", "train@tppromp", "evaluate"}, edited
+    # the fingerprint stage may come back from DVC's run cache instead of running
+    reverted = dvc("repro", cwd=tiny_project)
+    assert stages_run(reverted) - {"fingerprint"} == {"train@tppromp", "evaluate"}, reverted

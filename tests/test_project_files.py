@@ -94,31 +94,37 @@ class _Stage:
 
 def _stages(dvc_file: Path) -> dict[str, list[_Stage]]:
     """Every stage of `dvc_file`, each with one instance per item of its foreach or matrix (a
-    foreach over a dict keeps `${key}`, so `python -m stages.train ${key}` runs every model)."""
+    foreach over a dict fills `${key}`: `python -m stages.train ${key}` for every model)."""
     dvc = yaml.safe_load(dvc_file.read_text())
     params = read_params_file(dvc_file.parent / "params.yaml")
     subs = {"benchmark.runs": str(params.get("benchmark", {}).get("runs", "runs"))}
     for entry in dvc.get("vars", []):
         subs.update({k: str(v) for k, v in entry.items()} if isinstance(entry, dict) else {})
 
-    def resolve(value: object) -> list:
+    def resolve(value: object) -> object:
         if isinstance(value, str) and value.startswith("${"):
             node: object = params
             for part in value[2:-1].split("."):
                 node = node[part]  # type: ignore[index]
-            return list(node)  # type: ignore[call-overload]
-        return list(value)  # type: ignore[call-overload]
+            return node
+        return value
 
     stages: dict[str, list[_Stage]] = {}
     for name, stage in dvc["stages"].items():
         items: list[dict[str, str]] = [{}]
-        if isinstance(stage.get("foreach"), list | str):
+        if "foreach" in stage:
             values = resolve(stage["foreach"])
-            items = [{"item": str(v)} for v in values] if isinstance(values[0], int | str) else [{}]
+            if isinstance(values, dict):
+                items = [{"key": str(k)} for k in values]
+            else:
+                assert isinstance(values, list), f"{dvc_file.name} {name}: foreach {values!r}"
+                items = [{"item": str(v)} for v in values]
         if "matrix" in stage:
             items = [{}]
             for key, value in stage["matrix"].items():
-                items = [{**i, f"item.{key}": str(v)} for i in items for v in resolve(value)]
+                axis = resolve(value)
+                assert isinstance(axis, list), f"{dvc_file.name} {name}: matrix {key} {axis!r}"
+                items = [{**i, f"item.{key}": str(v)} for i in items for v in axis]
         body = stage.get("do", stage)
         stages[name] = [_Stage(dvc_file, name, body, {**subs, **item}) for item in items]
     return stages

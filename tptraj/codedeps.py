@@ -4,10 +4,11 @@ A DVC stage reruns only when a listed dependency changes, so it must list every 
 command imports, transitively. `code_closure` finds them from the source (imports anywhere,
 also inside functions); the test of dvc.yaml checks every stage's deps against it.
 
-`fingerprint` is the md5 of each of those files. The assembly benchmark's stages depend on
-one such JSON per command (written by `stages.fingerprint`) instead of listing ~15 files each:
-DVC rewrites the whole dvc.lock (a ruamel round trip) after every stage it runs, and listing the
-files made the benchmark's lock 265 kB, an ~8 s round trip, paid once per stage run (81 stages).
+`fingerprint` is the md5 of each of those files. The stages of both DAGs depend on one such
+JSON per command (written by `stages.fingerprint`) instead of listing ~15 files each: DVC
+rewrites the whole dvc.lock (a ruamel round trip) after every stage it runs, and listing the
+files made the assembly benchmark's lock 265 kB, an ~8 s round trip, paid once per stage run
+(81 stages).
 
 `python -m stages.train <model>` imports the one module `tptraj.models.registry.MODULES`
 names for <model> (`protocol.get_model_class`), so its closure holds that model's code and

@@ -22,8 +22,8 @@ stages:
       - score.py
       - make_results.py
     outs:
-      - ${fingerprints}:
-          cache: false
+      # cached like any output, so that `dvc pull` restores it and a pulled clone is up to date
+      - ${fingerprints}
 
   params:
     foreach: ${benchmark.seeds}
