@@ -107,9 +107,10 @@ stages:
       - ${paths.augmented}
   train:
     # train@<model> for every entry of params `models`; a model refits when its own entry,
-    # `train`, its own code (stages.train-<model>.json) or the data change. Every model writes all three outputs: the fitted
-    # model, its checkpoint dir (persist: an interrupted run resumes; run.json for all) and
-    # its DVCLive dir (per-epoch curves of iterative models, the fit time of one-shot ones).
+    # `train`, its own code (stages.train-<model>.json) or the data change. Every model
+    # writes all three outputs: the fitted model, its checkpoint dir (persist: an interrupted
+    # run resumes; run.json for all) and its DVCLive dir (per-epoch curves of iterative
+    # models, the fit time of one-shot ones).
     foreach: ${models}
     do:
       cmd: python -m stages.train ${key}

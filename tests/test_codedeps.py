@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from stages import fingerprint as fingerprint_stage
-from tests.test_pipeline_e2e import run
+from tests.test_pipeline_e2e import run, stages_run
 from tptraj import io
 from tptraj.codedeps import FIRST_PARTY, PROJECT_ROOT, code_closure, fingerprint, runs_code
 from tptraj.models.registry import MODULES as MODEL_MODULES
@@ -180,10 +180,10 @@ def test_dvc_reruns_only_the_stage_whose_fingerprinted_code_changed(tmp_path: Pa
     run(["git", "init", "-q"], tmp_path)
     run([sys.executable, "-m", "dvc", "init", "-q"], tmp_path)
     first = run([sys.executable, "-m", "dvc", "repro"], tmp_path)
-    assert all(f"Running stage '{s}'" in first for s in ("fingerprint", "a", "b")), first
+    assert {"fingerprint", "a", "b"} <= stages_run(first), first
 
     (tmp_path / "helper_b.py").write_text("TEXT = 'b, changed'\n")
     second = run([sys.executable, "-m", "dvc", "repro"], tmp_path)
-    assert "Running stage 'fingerprint'" in second and "Running stage 'b'" in second, second
-    assert "Running stage 'a'" not in second, second
+    ran = stages_run(second)
+    assert {"fingerprint", "b"} <= ran and "a" not in ran, second
     assert (tmp_path / "b.txt").read_text() == "b, changed"

@@ -56,6 +56,12 @@ def stages_run(dvc_output: str) -> set[str]:
     return {line.split("'")[1] for line in lines if line.startswith("Running stage")}
 
 
+def reproduced(project: Path) -> None:
+    """`dvc repro` once, for a test that runs alone (`-k`) on the module's tiny project."""
+    if not (project / "dvc.lock").exists():
+        dvc("repro", cwd=project)
+
+
 def git(*args: str, cwd: Path) -> str:
     return run(["git", *args], cwd)
 
@@ -118,8 +124,7 @@ def test_repro_runs_every_stage_and_scores_every_model(tiny_project: Path) -> No
 
 
 def test_team_cache_round_trip(tiny_project: Path, tmp_path: Path) -> None:
-    if not (tiny_project / "dvc.lock").exists():
-        dvc("repro", cwd=tiny_project)
+    reproduced(tiny_project)
     remote = tmp_path / "team-cache"
     dvc("remote", "add", "-d", "team", str(remote), cwd=tiny_project)
     git("add", "-A", cwd=tiny_project)
@@ -139,8 +144,7 @@ def test_a_train_param_reruns_only_train_and_evaluate_and_plots_draw_the_curves(
 ) -> None:
     """README: `dvc exp run -S train.seed=…` reruns the training stages and evaluate, nothing
     upstream; `dvc plots show` renders the transformer's per-epoch curves."""
-    if not (tiny_project / "dvc.lock").exists():
-        dvc("repro", cwd=tiny_project)
+    reproduced(tiny_project)
     seed = yaml.safe_load((tiny_project / "params.yaml").read_text())["train"]["seed"]
     out = dvc("exp", "run", "-S", f"train.seed={seed + 1}", cwd=tiny_project)
     ran = stages_run(out)
@@ -156,8 +160,7 @@ def test_an_edit_to_one_models_code_refits_only_that_model(tiny_project: Path) -
     """`train@<model>` depends on its own model's code (fingerprints/stages.train-<model>.json),
     not on every model's: editing TP-ProMP's module refits TP-ProMP and re-evaluates, and
     neither the transformer nor the data stages rerun; nor do they when the edit is undone."""
-    if not (tiny_project / "dvc.lock").exists():
-        dvc("repro", cwd=tiny_project)
+    reproduced(tiny_project)
     module = tiny_project / "tptraj" / "models" / "tppromp.py"
     original = module.read_text()
     module.write_text(original + "\n# an edit that changes no behaviour\n")
