@@ -7,6 +7,10 @@
   object is the step where the demos' median gripper–object distance is smallest (no grasp
   annotation exists); the goal step is the last step.
 - `ade_figure`: per-model ADE bars (± std) for every task.
+
+Margins and gaps are fixed in inches (`place_grid`), wide enough for 5-digit tick labels, and
+not measured: `tight_layout` measures by drawing every axes once more, which doubled the time
+of `evaluate`'s figures (24 axes each), and it left the suptitle over the column titles.
 """
 
 from __future__ import annotations
@@ -20,10 +24,47 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
 
 from tptraj.data import DemoSet
 
 XYZ = ["x", "y", "z"]
+
+
+def place_grid(
+    fig: Figure,
+    title: str,
+    *,
+    left: float,
+    right: float,
+    top: float,
+    bottom: float,
+    wgap: float = 0.0,
+    hgap: float = 0.0,
+) -> None:
+    """Lay out a figure's subplot grid by its margins and the gaps between axes, in inches,
+    and write `title` (one line, 12 pt) at the top of the top margin."""
+    width, height = fig.get_size_inches()
+    spec = fig.axes[0].get_subplotspec()
+    assert spec is not None
+    n_rows, n_cols = spec.get_gridspec().get_geometry()
+    axes_width = (width - left - right - (n_cols - 1) * wgap) / n_cols
+    axes_height = (height - top - bottom - (n_rows - 1) * hgap) / n_rows
+    if axes_width <= 0 or axes_height <= 0:
+        raise ValueError(
+            f"figure {width:.1f} x {height:.1f} in: no room for {n_rows} x {n_cols} axes "
+            f"with margins l {left} r {right} t {top} b {bottom}, gaps {wgap} / {hgap} in"
+        )
+    fig.subplots_adjust(
+        left=left / width,
+        right=1 - right / width,
+        top=1 - top / height,
+        bottom=bottom / height,
+        wspace=wgap / axes_width,
+        hspace=hgap / axes_height,
+    )
+    if title:
+        fig.suptitle(title, y=1 - 0.08 / height, va="top", fontsize=12)
 
 
 def prediction_figure(
@@ -54,19 +95,17 @@ def prediction_figure(
     for ax in axes[-1]:
         ax.set_xlabel("step")
     axes[0, 0].legend(fontsize=6, loc="best")
-    fig.suptitle(f"{task}: prediction (dashed) vs ground truth (solid), test demos")
-    fig.tight_layout()
+    title = f"{task}: prediction (dashed) vs ground truth (solid), test demos"
+    # left: the model's name and 5-digit tick labels; top: the title, then the column titles
+    place_grid(fig, title, left=1.05, right=0.3, top=0.75, bottom=0.5, wgap=0.75, hgap=0.15)
     return fig
 
 
-def key_steps(demos: DemoSet, individual: str) -> tuple[int, int]:
-    """(grasp step, goal step) of an object in the demos of one task (see module doc)."""
-    assert demos.trajectories is not None
-    poses = demos.trajectory_array()
-    obj = demos.scenes[demos.scenes["individual"] == individual].set_index("demo_id")
-    centres = obj.loc[demos.demo_ids, XYZ].to_numpy(np.float64)  # (N, 3)
+def grasp_step(poses: np.ndarray, centres: np.ndarray) -> int:
+    """The step where the demos' median gripper-object distance is smallest (see module doc).
+    poses: (N, T, >= 3) gripper poses; centres: (N, 3) the object's initial positions."""
     dist = np.linalg.norm(poses[:, :, :3] - centres[:, None, :], axis=-1)  # (N, T)
-    return int(np.argmin(np.median(dist, axis=0))), poses.shape[1] - 1
+    return int(np.argmin(np.median(dist, axis=0)))
 
 
 def correlation_figure(demos: DemoSet, task: str) -> Figure:
@@ -75,25 +114,30 @@ def correlation_figure(demos: DemoSet, task: str) -> Figure:
     objects = sorted(
         set.intersection(*sub.scenes.groupby("demo_id")["individual"].apply(set).tolist())
     )
-    poses = sub.trajectory_array()
-    rows = [(o, kind) for o in objects for kind in ("grasp", "goal")]
-    fig, axes = plt.subplots(len(rows), 3, figsize=(10, 2.6 * len(rows) + 0.6), squeeze=False)
-    for r, (obj, kind) in enumerate(rows):
-        grasp, goal = key_steps(sub, obj)
-        step = grasp if kind == "grasp" else goal
+    poses = sub.trajectory_array()  # (N, T, 7)
+    fig, axes = plt.subplots(
+        2 * len(objects), 3, figsize=(10, 5.2 * len(objects) + 0.6), squeeze=False
+    )
+    for k, obj in enumerate(objects):
         table = sub.scenes[sub.scenes["individual"] == obj].set_index("demo_id")
-        centres = table.loc[sub.demo_ids, XYZ].to_numpy(np.float64)
-        for c, axis in enumerate(XYZ):
-            ax = axes[r, c]
-            o, g = centres[:, c], poses[:, step, c]
-            ax.scatter(o, g, s=10)
-            corr = np.corrcoef(o, g)[0, 1] if np.std(o) > 0 and np.std(g) > 0 else np.nan
-            r_text = f"r = {corr:.2f}" if np.isfinite(corr) else "r n/a (constant)"
-            ax.set_title(f"{obj} {axis}, {kind} step {step}: {r_text}", fontsize=8)
-            ax.set_xlabel(f"object {axis} (mm)", fontsize=7)
-            ax.set_ylabel(f"gripper {axis} (mm)", fontsize=7)
-    fig.suptitle(f"{task}: gripper vs object position ({len(sub)} demos)")
-    fig.tight_layout()
+        centres = table.loc[sub.demo_ids, XYZ].to_numpy(np.float64)  # (N, 3)
+        steps = {"grasp": grasp_step(poses, centres), "goal": poses.shape[1] - 1}
+        for r, (kind, step) in enumerate(steps.items(), start=2 * k):
+            for c, axis in enumerate(XYZ):
+                ax = axes[r, c]
+                o, g = centres[:, c], poses[:, step, c]
+                ax.scatter(o, g, s=10)
+                # at most 5 x ticks: a 2.4 in wide axes fits five 7-character labels
+                ax.xaxis.set_major_locator(MaxNLocator(nbins=4))
+                ax.tick_params(labelsize=8)
+                corr = np.corrcoef(o, g)[0, 1] if np.std(o) > 0 and np.std(g) > 0 else np.nan
+                r_text = f"r = {corr:.2f}" if np.isfinite(corr) else "r n/a (constant)"
+                ax.set_title(f"{obj} {axis}, {kind} step {step}: {r_text}", fontsize=8)
+                ax.set_xlabel(f"object {axis} (mm)", fontsize=7)
+                ax.set_ylabel(f"gripper {axis} (mm)", fontsize=7)
+    title = f"{task}: gripper vs object position ({len(sub)} demos)"
+    # every axes has its own title above it and axis labels below and left of it
+    place_grid(fig, title, left=0.9, right=0.35, top=0.6, bottom=0.5, wgap=0.9, hgap=0.75)
     return fig
 
 
@@ -119,7 +163,7 @@ def ade_figure(table: pd.DataFrame) -> Figure:
     ax.set_ylabel("ADE (mm)")
     ax.set_title("test ADE per model and task (± std over demos)")
     ax.legend(fontsize=7)
-    fig.tight_layout()
+    place_grid(fig, "", left=0.9, right=0.15, top=0.4, bottom=0.45)
     return fig
 
 
