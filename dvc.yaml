@@ -27,7 +27,9 @@ stages:
       - simulate
       - scene.up_axis
     outs:
-      - ${paths.raw}
+      # the synthetic lab, written to sim_raw: triangulate and fit_poses read paths.raw, this
+      # folder by default, another (your recordings, which simulate never touches) if set
+      - ${paths.sim_raw}
       - ${paths.truth}
     plots:
       - ${paths.reports}/simulate.png:

@@ -1,6 +1,9 @@
 # One section per stage (validated by schemas/params/*); dvc.yaml lists the exact keys used.
 paths:
+  # the recordings triangulate and fit_poses read: set it to your folder of recordings
+  # (README: Bring your own recordings); simulate writes the synthetic lab's to sim_raw only
   raw: data/raw
+  sim_raw: data/raw
   truth: data/truth
   markers: data/markers.parquet
   demos: data/demos

@@ -1,5 +1,9 @@
-"""Stage `simulate`: the synthetic lab -> `paths.raw` (recordings in the real formats) and
-`paths.truth` (ground truth), plus `reports/simulate.png` and `reports/simulate.json`."""
+"""Stage `simulate`: the synthetic lab -> `paths.sim_raw` (recordings in the real formats) and
+`paths.truth` (ground truth), plus `reports/simulate.png` and `reports/simulate.json`.
+
+It replaces those two folders and never writes `paths.raw`, the recordings the perception
+stages read: `paths.raw` is `paths.sim_raw` by default, and your own folder once you set it.
+"""
 
 from __future__ import annotations
 
@@ -22,7 +26,7 @@ def main() -> None:
     start = time.perf_counter()
     lab = simulate_lab(params, np.random.default_rng(params.seed), up_axis=scene.up_axis)
     generated = time.perf_counter() - start
-    sizes = write_lab(lab, Path(paths.raw), Path(paths.truth))
+    sizes = write_lab(lab, Path(paths.sim_raw), Path(paths.truth))
     total = time.perf_counter() - start
     reports = Path(paths.reports)
     plot_lab(lab, reports / "simulate.png", up_axis=scene.up_axis)

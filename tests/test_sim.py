@@ -454,19 +454,29 @@ def test_scene_geometry_matches_the_thesis_lab(small_lab, truth, tmp_path):
 
 def test_stage_writes_raw_truth_and_reports(tmp_path, monkeypatch):
     """`python -m stages.simulate` on a tiny params.yaml: outputs at the `paths` locations, a
-    rerun replaces them byte-identically, and the report counts the demos and faults."""
+    rerun replaces them byte-identically, the recordings at `paths.raw` are left alone, and
+    the report counts the demos and faults."""
     import yaml
 
     from stages.simulate import main
 
     params = {
-        "paths": {"raw": "out/raw", "truth": "out/truth", "reports": "out/reports"},
+        "paths": {
+            "raw": "recordings",
+            "sim_raw": "out/raw",
+            "truth": "out/truth",
+            "reports": "out/reports",
+        },
         "scene": {"up_axis": "y"},
         "simulate": {"seed": 3, "demos_per_task": 4, "fault_fraction": 0.25},
     }
     (tmp_path / "params.yaml").write_text(yaml.safe_dump(params))
+    (tmp_path / "recordings").mkdir()
+    (tmp_path / "recordings/demos.csv").write_text("demo_id,task,individuals,notes\n")
     monkeypatch.chdir(tmp_path)
     main()
+    assert _files(tmp_path / "recordings") == [Path("demos.csv")]
+    assert (tmp_path / "recordings/demos.csv").read_text() == "demo_id,task,individuals,notes\n"
     first = {f: (tmp_path / "out/raw" / f).read_bytes() for f in _files(tmp_path / "out/raw")}
     (tmp_path / "out/raw/stale_demo").mkdir()
     (tmp_path / "out/raw/stale_demo/left.csv").write_text("scorer\n")

@@ -17,8 +17,12 @@ class PathsParams(ParamsSection):
     Paths are relative to the directory that holds params.yaml (DVC runs stages there).
     """
 
+    # the recordings the perception stages read (yours: docs/architecture.md §3); by default
+    # the synthetic lab's, which `simulate` writes to `sim_raw` and never to `raw`, so that
+    # pointing `raw` at a folder of recordings cannot overwrite them
     raw: str = "data/raw"
-    truth: str = "data/truth"
+    sim_raw: str = "data/raw"
+    truth: str = "data/truth"  # the synthetic lab's ground truth (written by `simulate`)
     markers: str = "data/markers.parquet"
     demos: str = "data/demos"
     filtered: str = "data/filtered"
