@@ -21,8 +21,9 @@ scene:
 
 # Hyperparameters per model; `train@<model>` (dvc.yaml foreach) refits only the model whose entry changed.
 models:
-  # schemas/params/transformer.py; `preset: thesis` = thesis §3.4.4. Epochs sized so the whole
-  # default DAG stays under 10 min on 2 cores (one epoch = 891 augmented demos, ~7 s).
+  # schemas/params/transformer.py; `preset: thesis` = thesis §3.4.4. Epochs sized for 2 cores:
+  # one epoch = 891 augmented demos, ~7 s on an AVX-512 CPU (the whole DAG in ~6 min) and up
+  # to ~27 s on one without in a slow hour (README: make run takes 6-26 min)
   tp_transformer: {preset: default, max_epochs: 50, batch_size: 32, warmup_epochs: 2, patience: 50,
                    output: offset_from_mean}
   tpgmm: {}

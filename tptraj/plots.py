@@ -9,8 +9,8 @@
 - `ade_figure`: per-model ADE bars (± std) for every task.
 
 Margins and gaps are fixed in inches (`place_grid`), wide enough for 5-digit tick labels, and
-not measured: `tight_layout` measures by drawing every axes once more, which doubled the time
-of `evaluate`'s figures (24 axes each), and it left the suptitle over the column titles.
+not measured: `tight_layout` measures by drawing every axes once more (~40 % of the figures'
+time in `evaluate`, 24 axes each), and it left the suptitle over the column titles.
 """
 
 from __future__ import annotations
