@@ -8,20 +8,20 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
+import pytest
 import yaml
 
-from tests.test_pipeline_e2e import dvc, pytestmark, stages_run, tiny_project
+from tests.test_pipeline_e2e import dvc, make_tiny_project, stages_run
 
-__all__ = ["pytestmark", "tiny_project"]
+pytestmark = pytest.mark.slow
 
 
 def contents(folder: Path) -> dict[Path, bytes]:
     return {p.relative_to(folder): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
 
 
-def test_simulate_never_writes_the_recordings_the_perception_stages_read(
-    tiny_project: Path,
-) -> None:
+def test_simulate_never_writes_the_recordings_the_perception_stages_read(tmp_path: Path) -> None:
+    tiny_project = make_tiny_project(tmp_path / "proj")
     first = dvc("repro", "triangulate", cwd=tiny_project)
     assert {"simulate", "triangulate"} <= stages_run(first), first
     markers = (tiny_project / "data/markers.parquet").read_bytes()

@@ -73,9 +73,9 @@ def merge(base: dict, override: dict) -> dict:
     return out
 
 
-@pytest.fixture(scope="module")
-def tiny_project(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    proj = tmp_path_factory.mktemp("e2e") / "proj"
+def make_tiny_project(proj: Path) -> Path:
+    """A git repo at `proj` holding the project's files (dvc.lock and the assembly benchmark
+    left out) with params.yaml merged with TINY."""
     files = subprocess.run(
         ["git", "ls-files", "-co", "--exclude-standard"],
         cwd=ROOT,
@@ -96,6 +96,11 @@ def tiny_project(tmp_path_factory: pytest.TempPathFactory) -> Path:
     git("add", "-A", cwd=proj)
     git("commit", "-qm", "tiny project", cwd=proj)
     return proj
+
+
+@pytest.fixture(scope="module")
+def tiny_project(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return make_tiny_project(tmp_path_factory.mktemp("e2e") / "proj")
 
 
 def test_repro_runs_every_stage_and_scores_every_model(tiny_project: Path) -> None:
