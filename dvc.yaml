@@ -16,6 +16,10 @@ stages:
       - tptraj
       - schemas
       - stages
+    params:
+      # its keys: an entry that configures a model under another name (`class:`) gets its own
+      # train JSON, of that model's code
+      - models
     outs:
       # cached like any output, so that `dvc pull` restores it and a pulled clone is up to date
       - ${fingerprints}

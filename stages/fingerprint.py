@@ -3,7 +3,9 @@
     python -m stages.fingerprint OUT_DIR TARGET [TARGET ...]
 
 A TARGET is a module run with `python -m` (`stages.filter`) or a script beside the working
-directory (`score.py`); `stages.train` stands for one command per registered model. For each
+directory (`score.py`); `stages.train` stands for one command per registered model and per
+entry of params `models` in `./params.yaml` (an entry may configure a model under another
+name, `class: <model>`: its JSON covers that model's code). For each
 command, writes `OUT_DIR/<name>.json` (`tptraj.codedeps.fingerprint_commands` names them:
 `stages.filter.json`, `score.py.json`, `stages.train-tpgmm.json`):
 `{"command": ..., "files": {path relative to the working directory: md5}}`, the files being
@@ -21,6 +23,9 @@ from pathlib import Path
 
 from tptraj import io
 from tptraj.codedeps import code_closure, fingerprint, fingerprint_commands
+from tptraj.models.registry import classes_of
+
+PARAMS = Path("params.yaml")
 
 
 def main(argv: list[str]) -> None:
@@ -28,14 +33,16 @@ def main(argv: list[str]) -> None:
         raise SystemExit("usage: python -m stages.fingerprint OUT_DIR TARGET [TARGET ...]")
     out_dir, targets = Path(argv[0]), argv[1:]
     cwd = Path.cwd()
+    models = io.read_params_file(PARAMS).get("models") if PARAMS.exists() else None
+    classes = classes_of(models, str(PARAMS))
     for target in targets:
         if not re.fullmatch(r"[A-Za-z0-9_.]+", target):
             raise SystemExit(
                 f"stages.fingerprint: TARGET must be a module or a script name beside the "
                 f"working directory (letters, digits, '_', '.'), got {target!r}"
             )
-        for name, command in fingerprint_commands(target).items():
-            files = fingerprint(code_closure(command, cwd), cwd)
+        for name, command in fingerprint_commands(target, classes).items():
+            files = fingerprint(code_closure(command, cwd, model_classes=classes), cwd)
             io.write_json({"command": command, "files": files}, out_dir / f"{name}.json")
             print(f"fingerprint: {name}: {len(files)} files")
 

@@ -2,8 +2,9 @@
 
     python -m stages.train <model_name>
 
-Reads `paths`, `train`, `scene` and `models.<model_name>` (validated by the model's config
-class), the normalised data (val split, stats) and, for models that train on augmentation, the
+Reads `paths`, `train`, `scene` and `models.<model_name>` (the registered model of that name,
+or the one the entry's `class` names; validated by the model's config class), the normalised
+data (val split, stats) and, for models that train on augmentation, the
 augmented train split. Writes `${paths.models}/<name>/` (the fitted model), `…/checkpoints/<name>/`
 (`run.json`; iterative models' checkpoints, kept so an interrupted run resumes) and
 `${paths.dvclive}/<name>/` (per-epoch metrics, the fit time of every model).
@@ -23,7 +24,7 @@ from schemas.params.train import TrainParams
 from schemas.runs import RunRecord
 from tptraj import io
 from tptraj.data import DemoSet, read_stats
-from tptraj.models.protocol import FitContext, check_scene_axis, get_model_class
+from tptraj.models.protocol import FitContext, check_scene_axis, model_config
 
 
 def main(argv: list[str]) -> None:
@@ -32,8 +33,7 @@ def main(argv: list[str]) -> None:
     name = argv[0]
     paths = io.load_params("paths", PathsParams)
     params = io.load_params("train", TrainParams)
-    model_class = get_model_class(name)
-    config = io.load_params(f"models.{name}", model_class.config_class)
+    model_class, config = model_config(name)  # the registered `name`, or the entry's `class`
     check_scene_axis(name, config, io.load_params("scene", SceneParams).up_axis)
 
     stats = read_stats(Path(paths.normalised) / "stats.json")

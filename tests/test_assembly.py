@@ -24,7 +24,7 @@ from tptraj.benchmark import (
     transformer_entry,
 )
 from tptraj.importers import DatasetFormatError, import_assembly, manifest_roles, project_root
-from tptraj.models.protocol import get_model_class
+from tptraj.models.protocol import model_config
 
 ROOT = project_root(Path(__file__).parent)
 DATASET = (ROOT / "../shared/data/assembly").resolve()
@@ -315,7 +315,7 @@ def test_benchmark_params_file_is_valid():
             model.model_validate(data[section])
     assert data["import_poses"]["source"] == "../shared/data/assembly"
     for name in data["benchmark"]["models"]:
-        get_model_class(name).config_class.model_validate(data["models"][name])
+        model_config(name, BENCH / "params.yaml")
     seed_params(data, data["benchmark"]["seeds"][0])
 
 

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import pytest
+import yaml
 
 from stages import fingerprint as fingerprint_stage
 from tests.test_pipeline_e2e import run, stages_run
@@ -137,6 +138,31 @@ def test_the_stage_rewrites_only_the_fingerprints_whose_files_changed(
     after = {p.name: p.read_bytes() for p in (project / "prints").iterdir()}
     changed = sorted(name for name in before if before[name] != after[name])
     assert changed == ["run.py.json"]
+
+
+def test_an_entry_with_a_class_runs_that_models_code(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """`ridge_stiff: {class: ridge}` trains a ridge: its closure is ridge's, not every model's,
+    and the fingerprint stage writes its JSON from the entries of ./params.yaml."""
+    classes = {"ridge_stiff": "ridge", "gmm_b": "tpgmm"}
+
+    def closure(model: str, model_classes: dict[str, str] | None = None) -> set[Path]:
+        command = f"python -m stages.train {model}"
+        return code_closure(command, PROJECT_ROOT, model_classes=model_classes)
+
+    assert closure("ridge_stiff", classes) == closure("ridge")
+    assert closure("gmm_b", classes) == closure("tpgmm")
+    assert closure("ridge_stiff") == closure("${key}")  # unknown without the map: every model
+    models = {"ridge": {}, "ridge_stiff": {"class": "ridge", "lambdas": [10.0]}}
+    (tmp_path / "params.yaml").write_text(yaml.safe_dump({"models": models}))
+    monkeypatch.chdir(tmp_path)
+    fingerprint_stage.main(["prints", "stages.train"])
+    per_model = {f"stages.train-{name}.json" for name in [*MODEL_MODULES, "ridge_stiff"]}
+    assert {p.name for p in (tmp_path / "prints").iterdir()} == per_model
+    stiff = io.read_json(tmp_path / "prints" / "stages.train-ridge_stiff.json")
+    assert stiff["command"] == "python -m stages.train ridge_stiff"
+    assert stiff["files"] == io.read_json(tmp_path / "prints" / "stages.train-ridge.json")["files"]
 
 
 def test_the_stage_refuses_a_target_that_is_not_a_name(

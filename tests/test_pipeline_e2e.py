@@ -177,3 +177,32 @@ def test_an_edit_to_one_models_code_refits_only_that_model(tiny_project: Path) -
     # the fingerprint stage may come back from DVC's run cache instead of running
     reverted = dvc("repro", cwd=tiny_project)
     assert stages_run(reverted) - {"fingerprint"} == {"train@tppromp", "evaluate"}, reverted
+
+
+def test_a_second_configuration_of_a_model_is_trained_and_scored_beside_it(
+    tiny_project: Path,
+) -> None:
+    """README "Two configurations of one model": an entry naming its model in `class` gets
+    its own train stage, whose fingerprint JSON is that model's code, and evaluate scores it
+    beside the others; no other model refits."""
+    reproduced(tiny_project)
+    params_file = tiny_project / "params.yaml"
+    original = params_file.read_text()
+    params = yaml.safe_load(original)
+    params["models"]["ridge_stiff"] = {"class": "ridge", "lambdas": [1.0e4]}
+    params_file.write_text(yaml.safe_dump(params, sort_keys=False))
+    try:
+        out = dvc("repro", cwd=tiny_project)
+        assert stages_run(out) == {"fingerprint", "train@ridge_stiff", "evaluate"}, out
+        prints = tiny_project / "fingerprints"
+        stiff = json.loads((prints / "stages.train-ridge_stiff.json").read_text())
+        assert (
+            stiff["files"] == json.loads((prints / "stages.train-ridge.json").read_text())["files"]
+        )
+        saved = json.loads((tiny_project / "models" / "ridge_stiff" / "config.json").read_text())
+        assert saved["model"] == "ridge" and saved["config"]["lambdas"] == [1.0e4]
+        scores = json.loads((tiny_project / "eval" / "metrics.json").read_text())["models"]
+        ade = {name: scores[name]["all"]["ade_mm"] for name in ("ridge", "ridge_stiff")}
+        assert ade["ridge"] != ade["ridge_stiff"], ade
+    finally:
+        params_file.write_text(original)

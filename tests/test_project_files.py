@@ -13,6 +13,7 @@ import yaml
 from schemas.params.sections import SECTIONS
 from tptraj.codedeps import FINGERPRINT_COMMAND, code_closure, fingerprint_stage_commands
 from tptraj.io import read_params_file
+from tptraj.models.registry import classes_of
 
 ROOT = Path(__file__).resolve().parents[1]
 PARAMS_FILES = [ROOT / "params.yaml", *sorted((ROOT / "benchmarks").glob("*/params.yaml"))]
@@ -32,11 +33,11 @@ def test_every_params_section_validates(path: Path) -> None:
     "params_file", [ROOT / "params.yaml", ROOT / "benchmarks" / "assembly" / "params.yaml"]
 )
 def test_model_entries_validate_with_their_config(params_file: Path) -> None:
-    from tptraj.models.protocol import check_scene_axis, get_model_class
+    from tptraj.models.protocol import check_scene_axis, model_config
 
     params = read_params_file(params_file)
-    for name, entry in params["models"].items():
-        config = get_model_class(name).config_class.model_validate(entry or {})
+    for name in params["models"]:
+        _, config = model_config(name, params_file)
         check_scene_axis(name, config, params["scene"]["up_axis"])
 
 
@@ -68,15 +69,22 @@ FINGERPRINTED_DVC_FILES = [f for f in DVC_FILES if FINGERPRINT_COMMAND in f.read
 
 
 @functools.cache
-def _closure(command: str, wdir: Path) -> frozenset[Path]:
-    return frozenset(code_closure(command, wdir))
+def _closure(command: str, wdir: Path, classes: tuple[tuple[str, str], ...]) -> frozenset[Path]:
+    return frozenset(code_closure(command, wdir, model_classes=dict(classes)))
 
 
 class _Stage:
     """One instance of a dvc.yaml stage: `subs` fills its `${...}` (the file's `vars`, the
     benchmark's runs folder, the foreach/matrix item); data paths from params stay unfilled."""
 
-    def __init__(self, dvc_file: Path, name: str, body: dict, subs: dict[str, str]) -> None:
+    def __init__(
+        self,
+        dvc_file: Path,
+        name: str,
+        body: dict,
+        subs: dict[str, str],
+        classes: tuple[tuple[str, str], ...],
+    ) -> None:
         def fill(text: str) -> str:
             for key, value in subs.items():
                 text = text.replace(f"${{{key}}}", value)
@@ -89,7 +97,8 @@ class _Stage:
         self.deps = {d for d in deps if "${" not in str(d)}
         outs = [next(iter(o)) if isinstance(o, dict) else o for o in body.get("outs", [])]
         self.outs = {(self.wdir / fill(o)).resolve() for o in outs}
-        self.code = _closure(self.command, self.wdir.resolve())
+        self.code = _closure(self.command, self.wdir.resolve(), classes)
+        self.classes = classes  # {params `models` key: registered model}, as items
 
 
 def _stages(dvc_file: Path) -> dict[str, list[_Stage]]:
@@ -97,6 +106,7 @@ def _stages(dvc_file: Path) -> dict[str, list[_Stage]]:
     foreach over a dict fills `${key}`: `python -m stages.train ${key}` for every model)."""
     dvc = yaml.safe_load(dvc_file.read_text())
     params = read_params_file(dvc_file.parent / "params.yaml")
+    classes = tuple(sorted(classes_of(params.get("models")).items()))
     subs = {"benchmark.runs": str(params.get("benchmark", {}).get("runs", "runs"))}
     for entry in dvc.get("vars", []):
         subs.update({k: str(v) for k, v in entry.items()} if isinstance(entry, dict) else {})
@@ -126,7 +136,7 @@ def _stages(dvc_file: Path) -> dict[str, list[_Stage]]:
                 assert isinstance(axis, list), f"{dvc_file.name} {name}: matrix {key} {axis!r}"
                 items = [{**i, f"item.{key}": str(v)} for i in items for v in axis]
         body = stage.get("do", stage)
-        stages[name] = [_Stage(dvc_file, name, body, {**subs, **item}) for item in items]
+        stages[name] = [_Stage(dvc_file, name, body, {**subs, **item}, classes) for item in items]
     return stages
 
 
@@ -145,10 +155,11 @@ def _fingerprints(fingerprint: _Stage | None) -> dict[Path, frozenset[Path]]:
     the fingerprint stage runs it}, from the stage's command line; none without the stage."""
     if fingerprint is None:
         return {}
-    out_dir, commands = fingerprint_stage_commands(fingerprint.command)
+    classes = fingerprint.classes
+    out_dir, commands = fingerprint_stage_commands(fingerprint.command, dict(classes))
     wdir = fingerprint.wdir.resolve()
     return {
-        (wdir / out_dir / f"{name}.json").resolve(): _closure(command, wdir)
+        (wdir / out_dir / f"{name}.json").resolve(): _closure(command, wdir, classes)
         for name, command in commands.items()
     }
 
@@ -216,6 +227,9 @@ def test_the_fingerprint_stage_reruns_when_any_fingerprinted_file_changes(dvc_fi
         }
     )
     assert not unlisted, f"the fingerprint stage does not depend on {unlisted}"
+    # which train JSONs it writes follows the keys of params `models` (an entry with `class:`)
+    body = yaml.safe_load(dvc_file.read_text())["stages"][fingerprint.name]
+    assert "models" in body.get("params", []), "the fingerprint stage does not list params models"
 
 
 @pytest.mark.parametrize("dvc_file", DVC_FILES, ids=lambda p: str(p.relative_to(ROOT)))

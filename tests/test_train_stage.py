@@ -16,7 +16,13 @@ from stages.train import main
 from tests.test_transformer import TINY, synthetic_demos
 from tptraj import io
 from tptraj.data import POSE, DemoSet
-from tptraj.models.protocol import REGISTRY, TrajectoryModel, get_model_class
+from tptraj.models.protocol import (
+    REGISTRY,
+    TrajectoryModel,
+    get_model_class,
+    load_fitted,
+    load_model,
+)
 from tptraj.models.transformer import TPTransformer
 from tptraj.prep.normalise import fit_stats
 
@@ -142,10 +148,47 @@ def test_train_stage_is_generic_and_validates_params(
         )
         with pytest.raises(ValueError, match=r"models\.test_constant\.ofset"):
             main(["test_constant"])
-        with pytest.raises(KeyError, match="not registered"):
+        with pytest.raises(KeyError, match=r"'models\.nonexistent' is missing"):
             main(["nonexistent"])
     finally:
         del REGISTRY[Constant.name]
+
+
+def test_an_entry_with_a_class_trains_that_model_under_its_own_name(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Two configurations of one model side by side: `ridge_stiff: {class: ridge, ...}` trains
+    a RidgeBaseline with that config into models/ridge_stiff, and `load_fitted` gives it back
+    as a ridge; unknown or malformed classes name the entry."""
+    models = {
+        "ridge": {},
+        "ridge_stiff": {"class": "ridge", "lambdas": [1000.0]},
+        "nonesuch": {"lambdas": [1.0]},
+        "bad_class": {"class": "nonesuch"},
+        "bad_type": {"class": 3},
+        "bad_field": {"class": "ridge", "lamdas": [1.0]},
+    }
+    val = make_project(tmp_path, models)
+    monkeypatch.chdir(tmp_path)
+    main(["ridge"])
+    main(["ridge_stiff"])
+    fitted, _ = load_fitted(Path("models"), ["ridge", "ridge_stiff"])
+    assert [m.name for m in fitted.values()] == ["ridge", "ridge"]
+    assert fitted["ridge_stiff"].config.lambdas == [1000.0]  # type: ignore[attr-defined]
+    assert io.read_json("models/ridge_stiff/config.json")["model"] == "ridge"
+    assert io.read_json("models/checkpoints/ridge_stiff/run.json")["model"] == "ridge_stiff"
+    assert isinstance(load_model("models/ridge_stiff"), type(fitted["ridge"]))
+    test = val.without_trajectories()
+    stiff, plain = (fitted[k].predict(test)[POSE].to_numpy() for k in ("ridge_stiff", "ridge"))
+    assert not np.allclose(stiff, plain)  # the config reached the fit
+    with pytest.raises(KeyError, match=r"models\.nonesuch'.*not registered.*'class: <one"):
+        main(["nonesuch"])
+    with pytest.raises(KeyError, match=r"models\.bad_class'.*'nonesuch' is not registered"):
+        main(["bad_class"])
+    with pytest.raises(ValueError, match=r"models\.bad_type\.class: expected a registered"):
+        main(["bad_type"])
+    with pytest.raises(ValueError, match=r"models\.bad_field\.lamdas"):
+        main(["bad_field"])
 
 
 def test_the_same_params_save_the_same_model_bytes(

@@ -12,8 +12,10 @@ files made the assembly benchmark's lock 265 kB, an ~8 s round trip, paid once p
 
 `python -m stages.train <model>` imports the one module `tptraj.models.registry.MODULES`
 names for <model> (`protocol.get_model_class`), so its closure holds that model's code and
-not the others': a change to TP-GMM does not retrain the transformer. Without a registered
-model name (a dvc.yaml template's `${key}`), the registry's every module counts.
+not the others': a change to TP-GMM does not retrain the transformer. An entry of params
+`models` that names its model in `class` (`tptraj.models.registry.class_of`) runs that model's
+module: `model_classes` maps such keys. Without a known model (a dvc.yaml template's `${key}`),
+the registry's every module counts.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ import hashlib
 import os
 import re
 import shlex
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 
 from tptraj.models.registry import MODULES as MODEL_MODULES
@@ -80,19 +82,27 @@ def runs_code(path: Path) -> bool:
     return False
 
 
-def _model_module(command: str) -> str | None:
-    """The model module `python -m stages.train <model>` imports, if <model> is registered."""
+def _model_module(command: str, model_classes: Mapping[str, str]) -> str | None:
+    """The model module `python -m stages.train <model>` imports, if <model> is registered
+    (or `model_classes` maps it to a registered model)."""
     words = shlex.split(command)
     for i, word in enumerate(words[:-2]):
         if word == "-m" and words[i + 1] == TRAIN_MODULE:
-            return MODEL_MODULES.get(words[i + 2])
+            return MODEL_MODULES.get(model_classes.get(words[i + 2], words[i + 2]))
     return None
 
 
-def code_closure(command: str, wdir: Path, root: Path = PROJECT_ROOT) -> set[Path]:
+def code_closure(
+    command: str,
+    wdir: Path,
+    root: Path = PROJECT_ROOT,
+    model_classes: Mapping[str, str] | None = None,
+) -> set[Path]:
     """The first-party source files (resolved) that `command` executes when run in `wdir`:
     `python -m module ...` or `python script.py ...`, imports followed transitively, with
-    every parent package's `__init__.py`. A script also imports the modules beside it."""
+    every parent package's `__init__.py`. A script also imports the modules beside it.
+    model_classes: {params `models` key: registered model} for entries named otherwise than
+    their model (`tptraj.models.registry.classes_of`)."""
     module = re.search(r"python -m ([A-Za-z0-9_.]+)", command)
     script = re.search(r"python (\S+\.py)", command)
     if not (module or script):
@@ -102,7 +112,7 @@ def code_closure(command: str, wdir: Path, root: Path = PROJECT_ROOT) -> set[Pat
         )
     roots = [root]
     todo: list[tuple[str, Path | None]] = []
-    bound = _model_module(command)
+    bound = _model_module(command, model_classes or {})
     if bound:
         todo.append((bound, None))
     if module:
@@ -145,23 +155,31 @@ def fingerprint(files: Iterable[Path], base: Path) -> dict[str, str]:
     return dict(sorted(out.items()))
 
 
-def fingerprint_commands(target: str) -> dict[str, str]:
+def fingerprint_commands(target: str, models: Iterable[str] = ()) -> dict[str, str]:
     """{fingerprint name: the command it covers} for a `stages.fingerprint` TARGET: a script
     (`score.py`: `python score.py`), a module (`stages.filter`: `python -m stages.filter`), or
-    `stages.train`, which gets one per registered model (`stages.train-tpgmm`)."""
+    `stages.train`, which gets one per registered model and per entry of `models` (the keys of
+    params `models`: `stages.train-tpgmm`)."""
     if target.endswith(".py"):
         return {target: f"python {target}"}
     if target == TRAIN_MODULE:
-        return {f"{target}-{name}": f"python -m {target} {name}" for name in sorted(MODEL_MODULES)}
+        names = sorted(set(MODEL_MODULES) | set(models))
+        return {f"{target}-{name}": f"python -m {target} {name}" for name in names}
     return {target: f"python -m {target}"}
 
 
-def fingerprint_stage_commands(stage_command: str) -> tuple[str, dict[str, str]]:
+def fingerprint_stage_commands(
+    stage_command: str, models: Iterable[str] = ()
+) -> tuple[str, dict[str, str]]:
     """(OUT_DIR, {fingerprint name: the command it covers}) of a fingerprint stage's command
-    line, `python -m stages.fingerprint OUT_DIR TARGET...`, as the stage will write them."""
+    line, `python -m stages.fingerprint OUT_DIR TARGET...`, as the stage will write them
+    (`models`: the keys of params `models` beside the stage)."""
     if not stage_command.startswith(FINGERPRINT_COMMAND):
         raise ValueError(
             f"stage_command: expected {FINGERPRINT_COMMAND!r} ..., got {stage_command!r}"
         )
     out_dir, *targets = stage_command[len(FINGERPRINT_COMMAND) :].split()
-    return out_dir, {name: cmd for t in targets for name, cmd in fingerprint_commands(t).items()}
+    models = list(models)
+    return out_dir, {
+        name: cmd for t in targets for name, cmd in fingerprint_commands(t, models).items()
+    }

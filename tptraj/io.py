@@ -210,9 +210,9 @@ def read_params_file(path: PathLike = "params.yaml") -> dict[str, Any]:
     return data
 
 
-def load_params(section: str, model: type[P], path: PathLike = "params.yaml") -> P:
-    """Validate one params section, or one entry of a section (`"models.ridge"`; an empty entry,
-    `ridge:`, means every default); unknown keys and bad values name the section and key."""
+def read_params_entry(section: str, path: PathLike = "params.yaml") -> Any:
+    """The raw content of one params section, or of one entry of a section (`"models.ridge"`;
+    an empty entry, `ridge:`, is {}); a missing one is a KeyError naming the known keys."""
     data: Any = read_params_file(path)
     keys = section.split(".")
     for depth, key in enumerate(keys):
@@ -222,10 +222,20 @@ def load_params(section: str, model: type[P], path: PathLike = "params.yaml") ->
             known = sorted(map(str, data)) if isinstance(data, dict) else []
             raise KeyError(f"{path}: params section '{where}' is missing (known: {known})")
         data = data[key]
-    if data is None and len(keys) > 1:
-        data = {}
+    return {} if data is None and len(keys) > 1 else data
+
+
+def validate_params(data: Any, model: type[P], section: str, path: PathLike = "params.yaml") -> P:
+    """`data` (params section `section` of file `path`) as `model`; unknown keys and bad
+    values name the file, the section and the key."""
     try:
         return model.model_validate(data)
     except ValidationError as err:
         loc, problem = _first_error(err)
         raise ValueError(f"{path}: params '{section}.{loc}': {problem}") from err
+
+
+def load_params(section: str, model: type[P], path: PathLike = "params.yaml") -> P:
+    """Validate one params section, or one entry of a section (`"models.ridge"`; an empty entry,
+    `ridge:`, means every default); unknown keys and bad values name the section and key."""
+    return validate_params(read_params_entry(section, path), model, section, path)

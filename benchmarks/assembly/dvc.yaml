@@ -21,6 +21,10 @@ stages:
       - seed_params.py
       - score.py
       - make_results.py
+    params:
+      # its keys: an entry that configures a model under another name (`class:`) gets its own
+      # train JSON, of that model's code
+      - models
     outs:
       # cached like any output, so that `dvc pull` restores it and a pulled clone is up to date
       - ${fingerprints}

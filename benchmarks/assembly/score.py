@@ -16,7 +16,7 @@ from schemas.params.importer import ImportPosesParams
 from tptraj import io
 from tptraj.benchmark import demo_scores
 from tptraj.data import DemoSet
-from tptraj.models.protocol import get_model_class
+from tptraj.models.protocol import load_model
 
 
 def main() -> None:
@@ -34,7 +34,7 @@ def main() -> None:
         directory = Path(paths.models) / name
         if not (directory / "config.json").is_file():
             raise FileNotFoundError(f"{directory}: no trained model {name!r} (config.json)")
-        model = get_model_class(name).load(directory)
+        model = load_model(directory)
         pred = model.predict(test.without_trajectories())
         scores = demo_scores(pred, test.trajectories, orientation)
         for rec in scores.to_dict("records"):

@@ -16,7 +16,7 @@ class BenchmarkParams(ParamsSection):
     manifest: str = Field(default="n15_v3t3", min_length=1)
     # the manifest's seeds that are run (the canonical manifests have 9871-9875)
     seeds: tuple[int, ...] = Field(default=(9871, 9872, 9873, 9874, 9875), min_length=1)
-    # models trained and scored per seed (names of the model registry)
+    # models trained and scored per seed (entries of section `models`)
     models: tuple[str, ...] = Field(
         default=("mean", "ridge", "frame_mean", "tpgmm", "kmp", "tppromp", "tp_transformer"),
         min_length=1,

@@ -196,10 +196,38 @@ def get_model_class(name: str) -> type[TrajectoryModel]:
     return REGISTRY[name]
 
 
+def model_config(
+    name: str, path: io.PathLike = "params.yaml"
+) -> tuple[type[TrajectoryModel], BaseModel]:
+    """The class and the validated config of entry `name` of params `models`: the registered
+    model `name`, or the one its `class` key names (the rest of the entry is its config)."""
+    from tptraj.models.registry import CLASS_KEY, class_of
+
+    entry = io.read_params_entry(f"models.{name}", path)
+    named = isinstance(entry, dict) and CLASS_KEY in entry
+    try:
+        cls = get_model_class(class_of(name, entry, str(path)))
+    except KeyError as err:
+        hint = "" if named else f"; or give the entry '{CLASS_KEY}: <one of those>'"
+        raise KeyError(f"{path}: params 'models.{name}': {err.args[0]}{hint}") from err
+    config = {k: v for k, v in entry.items() if k != CLASS_KEY} if named else entry
+    return cls, io.validate_params(config, cls.config_class, f"models.{name}", path)
+
+
+def load_model(directory: str | Path) -> TrajectoryModel:
+    """A fitted model saved by `save`, of the registered class its config.json names."""
+    path = Path(directory) / "config.json"
+    name = io.read_json(path).get("model")
+    if not isinstance(name, str):
+        raise ValueError(f"{path}: expected the key 'model' (a registered model), got {name!r}")
+    return get_model_class(name).load(directory)
+
+
 def load_fitted(
     models_dir: Path, names: list[str]
 ) -> tuple[dict[str, TrajectoryModel], dict[str, dict[str, Any]]]:
-    """The fitted models `<models_dir>/<name>/` and their fit times from train@<name>'s
+    """The fitted models `<models_dir>/<name>/` (`names`: entries of params `models`, each
+    loaded as the class it was saved as) and their fit times from train@<name>'s
     `<models_dir>/checkpoints/<name>/run.json` ({"total": s, "tasks": {task: s}}; None and {}
     for a model saved by other means than the train stage)."""
     models, times = {}, {}
@@ -210,7 +238,7 @@ def load_fitted(
                 f"{directory}/config.json: model {name!r} of params 'models' has not been "
                 f"trained (run train@{name})"
             )
-        models[name] = get_model_class(name).load(directory)
+        models[name] = load_model(directory)
         run = models_dir / "checkpoints" / name / "run.json"
         record = io.read_record(run, RunRecord) if run.exists() else None
         times[name] = {
