@@ -163,6 +163,9 @@ def test_an_entry_with_a_class_runs_that_models_code(
     stiff = io.read_json(tmp_path / "prints" / "stages.train-ridge_stiff.json")
     assert stiff["command"] == "python -m stages.train ridge_stiff"
     assert stiff["files"] == io.read_json(tmp_path / "prints" / "stages.train-ridge.json")["files"]
+    (tmp_path / "params.yaml").write_text(yaml.safe_dump({"models": ["ridge"]}))
+    with pytest.raises(ValueError, match=r"params\.yaml: params 'models': expected a mapping"):
+        fingerprint_stage.main(["prints", "stages.train"])
 
 
 def test_the_stage_refuses_a_target_that_is_not_a_name(

@@ -42,6 +42,11 @@ def class_of(key: str, entry: object, source: str = "params.yaml") -> str:
 
 def classes_of(models: Mapping[str, object] | None, source: str = "params.yaml") -> dict[str, str]:
     """{entry key: registered model} of a params `models` section (None: no section)."""
+    if models is not None and not isinstance(models, Mapping):
+        raise ValueError(
+            f"{source}: params 'models': expected a mapping of model entries, "
+            f"got {type(models).__name__}"
+        )
     return {str(k): class_of(str(k), entry, source) for k, entry in (models or {}).items()}
 
 
