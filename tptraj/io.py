@@ -16,6 +16,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import IO, Any, TypeVar
 
+import numpy as np
 import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -139,6 +140,45 @@ def read_table(path: PathLike, model: type[ArtifactRow]) -> pd.DataFrame:
             df[col] = df[col].astype(object)
     validate_frame(df, model, name)
     return df
+
+
+def read_user_table(path: PathLike, model: type[ArtifactRow]) -> pd.DataFrame:
+    """A table a user wrote (CSV, or Parquet without this project's schema metadata), checked
+    against `model`'s columns and rules; errors name the file, the column and the row (0: the
+    first data row)."""
+    p = Path(path)
+    if not p.is_file():
+        raise FileNotFoundError(f"{p}: not found (expected a {model.__name__} table)")
+    kinds = {s.name: s.kind for s in column_specs(model)}
+    if p.suffix == ".csv":
+        # text columns stay text ("001" is a name, not 1); the rest as pandas reads it
+        df = pd.read_csv(p, dtype={c: str for c, k in kinds.items() if k == "str"})
+    elif p.suffix == ".parquet":
+        df = pq.read_table(p).to_pandas()
+    else:
+        raise ValueError(f"{p}: expected a .csv or .parquet table, got suffix {p.suffix!r}")
+    for col, kind in kinds.items():
+        if col not in df.columns:
+            continue
+        if kind == "str":
+            df[col] = df[col].astype(object)
+        elif kind == "float" and pd.api.types.is_integer_dtype(df[col]):
+            df[col] = df[col].astype(np.float64)  # a CSV's "0" is a float column's 0.0
+    validate_frame(df, model, str(p))
+    return df
+
+
+def write_user_table(df: pd.DataFrame, model: type[ArtifactRow], path: PathLike) -> None:
+    """Validate `df` against `model` and write it atomically as CSV or Parquet (by suffix)."""
+    p = Path(path)
+    if p.suffix == ".parquet":
+        write_table(df, model, p)
+        return
+    if p.suffix != ".csv":
+        raise ValueError(f"{p}: expected a .csv or .parquet output, got suffix {p.suffix!r}")
+    validate_frame(df, model, str(p))
+    with atomic_open(p, newline="") as handle:
+        coerce_frame(df, model).to_csv(handle, index=False)  # floats as repr: exact
 
 
 def write_json(obj: Any, path: PathLike) -> None:

@@ -1,0 +1,118 @@
+"""`python -m tptraj.predict`: a trained model's trajectories for new scenes from a table."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from schemas.contract import ContractError
+from schemas.demos import TrajectoryRow
+from schemas.requests import SceneRequestRow
+from stages.train import main as train
+from tests.test_train_stage import make_project
+from tptraj import io
+from tptraj.data import POSE, DemoSet
+from tptraj.models.protocol import load_model
+from tptraj.predict import main as predict
+
+COLUMNS = ["demo_id", "task", "individual", "object_type", "x", "y", "z"]
+COLUMNS += ["qx", "qy", "qz", "qw", "has_orientation"]
+
+
+def request_table(demos: DemoSet) -> pd.DataFrame:
+    """The scenes of `demos` as a user's request: one row per object, with its scene's task."""
+    task = demos.index.set_index("demo_id")["task"]
+    return demos.scenes.assign(task=demos.scenes["demo_id"].map(task))[COLUMNS]
+
+
+@pytest.fixture
+def project(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> DemoSet:
+    """A project with `ridge` and `tpgmm` trained on synthetic demos; returns its val demos
+    (world mm), whose scenes the tests request."""
+    val = make_project(tmp_path, {"ridge": {}, "tpgmm": {"up_axis": "y"}})
+    monkeypatch.chdir(tmp_path)
+    train(["ridge"])
+    train(["tpgmm"])
+    return val
+
+
+@pytest.mark.parametrize("model", ["ridge", "tpgmm"])
+def test_predicts_what_the_model_predicts_for_the_tables_scenes(
+    project: DemoSet, model: str
+) -> None:
+    """CSV in, CSV and Parquet out: the model's own prediction of those scenes, at each task's
+    training length, to the last bit through the CSV."""
+    request_table(project).to_csv("request.csv", index=False)
+    predict([f"models/{model}", "request.csv", "out.csv"])
+    predict([f"models/{model}", "request.csv", "out.parquet"])
+    expected = load_model(f"models/{model}").predict(project.without_trajectories())
+    from_csv = io.read_user_table("out.csv", TrajectoryRow)
+    from_parquet = io.read_table("out.parquet", TrajectoryRow)
+    for got in (from_csv, from_parquet):
+        assert list(got["demo_id"].unique()) == list(project.index["demo_id"])
+        np.testing.assert_array_equal(got[["step", "t", *POSE]], expected[["step", "t", *POSE]])
+    lengths = from_csv.groupby("demo_id").size()
+    assert (lengths == project.index.set_index("demo_id")["n_steps"]).all()
+
+
+def test_steps_flag_and_parquet_request(project: DemoSet) -> None:
+    task = project.index["task"].iloc[0]
+    one_task = project.select(project.index.loc[project.index["task"] == task, "demo_id"])
+    request_table(one_task).to_parquet("request.parquet")
+    n_steps = int(one_task.index["n_steps"].iloc[0])
+    predict(["models/ridge", "request.parquet", "out.csv", "--steps", str(n_steps)])
+    got = io.read_user_table("out.csv", TrajectoryRow)
+    assert len(got) == n_steps * len(one_task) and len(one_task) >= 2
+    with pytest.raises(SystemExit):
+        predict(["models/ridge", "request.parquet", "out.csv", "--steps", "0"])
+
+
+def test_bad_requests_name_the_file_row_and_column_and_write_nothing(project: DemoSet) -> None:
+    table = request_table(project)
+    cases = {
+        "no_task.csv": (table.drop(columns=["task"]), ContractError, r"no_task\.csv.*'task'"),
+        "bad_q.csv": (
+            table.assign(qw=np.where(np.arange(len(table)) == 2, 0.5, table["qw"])),
+            ContractError,
+            r"bad_q\.csv.*row 2",
+        ),
+        "two_tasks.csv": (
+            table.assign(task=np.where(np.arange(len(table)) == 0, "other", table["task"])),
+            ValueError,
+            rf"two_tasks\.csv: scene '{table['demo_id'].iloc[0]}' \(rows \[0, .*'task'",
+        ),
+        "new_task.csv": (
+            table.assign(task="juggle"),
+            ValueError,
+            r"new_task\.csv: task 'juggle' has no trajectory length",
+        ),
+    }
+    for name, (df, error, message) in cases.items():
+        df.to_csv(name, index=False)
+        with pytest.raises(error, match=message):
+            predict(["models/ridge", name, f"out_{name}"])
+        assert not Path(f"out_{name}").exists(), name
+    table.to_csv("request.txt", index=False)
+    with pytest.raises(ValueError, match=r"request\.txt: expected a \.csv or \.parquet table"):
+        predict(["models/ridge", "request.txt", "out.csv"])
+    table.to_csv("request.csv", index=False)
+    with pytest.raises(ValueError, match=r"out\.json: expected a \.csv or \.parquet output"):
+        predict(["models/ridge", "request.csv", "out.json"])
+    with pytest.raises(FileNotFoundError, match=r"models/nothing/config\.json"):
+        predict(["models/nothing", "request.csv", "out.csv"])
+
+
+def test_a_users_csv_keeps_names_as_text_and_reads_whole_numbers_as_floats(
+    tmp_path: Path,
+) -> None:
+    path = tmp_path / "scene.csv"
+    path.write_text(
+        "demo_id,task,individual,object_type,x,y,z,qx,qy,qz,qw,has_orientation\n"
+        "001,pick,cup1,cup,-1700,0,-1650,0,0,0,1,true\n"
+    )
+    table = io.read_user_table(path, SceneRequestRow)
+    assert table["demo_id"].iloc[0] == "001" and table["x"].dtype == np.float64
+    assert bool(table["has_orientation"].iloc[0]) is True

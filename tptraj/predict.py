@@ -1,0 +1,116 @@
+"""Predict the gripper's trajectory for new arrangements of objects with a trained model.
+
+    python -m tptraj.predict MODEL_DIR SCENES OUT [--steps N]
+
+MODEL_DIR is a model as `train@<key>` saved it (`models/<key>/`; any method). SCENES is a CSV
+or Parquet table of the new scenes' objects, one row per object (`schemas.requests.
+SceneRequestRow`): `demo_id` (the scene's name), `task`, `individual`, `object_type`, the
+initial pose `x, y, z` (world mm) and `qx, qy, qz, qw` (scalar last), and `has_orientation`.
+OUT (.csv or .parquet) receives the predicted gripper poses, one row per scene and step
+(`schemas.demos.TrajectoryRow`, world mm), written atomically.
+
+Each trajectory has `--steps` steps, or, by default, its task's length in the training data
+(`paths.normalised` of ./params.yaml, so run it from the project root): the DTW-aligned length
+every method was fitted to, which the frame-based methods require.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from schemas.contract import validate_frame
+from schemas.demos import IndexRow, SceneRow, TrajectoryRow
+from schemas.params.base import PathsParams
+from schemas.requests import SceneRequestRow
+from tptraj import io
+from tptraj.cli import positive_int
+from tptraj.data import DemoSet
+from tptraj.models.protocol import load_model
+
+SCENE_ONLY = ["task"]  # request columns that describe the scene, not the object
+
+
+def request_demos(objects: pd.DataFrame, steps: Mapping[str, int], source: str) -> DemoSet:
+    """The request DemoSet (world units, no trajectories) of a SceneRequestRow table.
+
+    objects: one row per object; every scene's rows must name one task. steps: task ->
+    trajectory length in steps, for every task requested. source: the table's file, for
+    errors."""
+    n_tasks = objects.groupby("demo_id", sort=False)["task"].nunique()
+    mixed = [str(demo) for demo, n in n_tasks.items() if n > 1]
+    if mixed:
+        rows = np.flatnonzero((objects["demo_id"] == mixed[0]).to_numpy())
+        names = sorted(set(objects["task"].iloc[rows]))
+        raise ValueError(
+            f"{source}: scene {mixed[0]!r} (rows {rows.tolist()}) names tasks {names} in "
+            "column 'task' (expected one task per scene)"
+        )
+    task_of = dict(zip(objects["demo_id"].astype(str), objects["task"].astype(str), strict=True))
+    unknown = sorted(set(task_of.values()) - set(steps))
+    if unknown:
+        raise ValueError(
+            f"{source}: task {unknown[0]!r} has no trajectory length (known: {sorted(steps)}; "
+            "pass --steps, or train on that task)"
+        )
+    ids = list(task_of)
+    index = pd.DataFrame(
+        {
+            "demo_id": ids,
+            "task": [task_of[d] for d in ids],
+            "n_steps": [int(steps[task_of[d]]) for d in ids],
+            "split": "unassigned",
+            "source": "request",
+            "source_demo": ids,
+            "has_orientation": True,
+        }
+    )
+    scenes = objects.drop(columns=SCENE_ONLY).assign(fit_rms_mm=0.0, n_markers=0, n_frames=0)
+    scenes = scenes.reset_index(drop=True)
+    validate_frame(index, IndexRow, f"{source} (as a demo index)")
+    validate_frame(scenes, SceneRow, f"{source} (as scenes)")
+    return DemoSet(index, scenes, None)
+
+
+def training_lengths(normalised: Path) -> dict[str, int]:
+    """task -> n_steps of the training data in `normalised` (one length per task)."""
+    index = io.read_table(normalised / "index.parquet", IndexRow)
+    lengths = index.groupby("task")["n_steps"].unique()
+    out = {}
+    for task, values in lengths.items():
+        if len(values) != 1:
+            raise ValueError(
+                f"{normalised}/index.parquet: task {task!r} has demos of {sorted(values)} "
+                "steps (expected one length per task; pass --steps)"
+            )
+        out[str(task)] = int(values[0])
+    return out
+
+
+def main(argv: list[str]) -> None:
+    parser = argparse.ArgumentParser(prog="python -m tptraj.predict", description=__doc__)
+    parser.add_argument("model_dir", type=Path, help="a trained model, e.g. models/tp_transformer")
+    parser.add_argument("scenes", type=Path, help="the scenes' objects (.csv or .parquet)")
+    parser.add_argument("out", type=Path, help="the predicted trajectories (.csv or .parquet)")
+    parser.add_argument("--steps", type=positive_int, help="trajectory length in steps")
+    args = parser.parse_args(argv)
+
+    model = load_model(args.model_dir)
+    objects = io.read_user_table(args.scenes, SceneRequestRow)
+    if args.steps is not None:
+        steps = {str(task): args.steps for task in objects["task"].unique()}
+    else:
+        steps = training_lengths(Path(io.load_params("paths", PathsParams).normalised))
+    request = request_demos(objects, steps, str(args.scenes))
+    predicted = model.predict(request)
+    io.write_user_table(predicted, TrajectoryRow, args.out)
+    print(f"predict: {len(request)} scene(s) with {args.model_dir} -> {args.out}")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
