@@ -103,6 +103,9 @@ def test_bad_requests_name_the_file_row_and_column_and_write_nothing(project: De
         predict(["models/ridge", "request.csv", "out.json"])
     with pytest.raises(FileNotFoundError, match=r"models/nothing/config\.json"):
         predict(["models/nothing", "request.csv", "out.csv"])
+    Path("params.yaml").unlink()
+    with pytest.raises(FileNotFoundError, match=r"params\.yaml.*pass --steps N"):
+        predict(["models/ridge", "request.csv", "out.csv"])
 
 
 def test_a_users_csv_keeps_names_as_text_and_reads_whole_numbers_as_floats(

@@ -105,7 +105,13 @@ def main(argv: list[str]) -> None:
     if args.steps is not None:
         steps = {str(task): args.steps for task in objects["task"].unique()}
     else:
-        steps = training_lengths(Path(io.load_params("paths", PathsParams).normalised))
+        try:
+            steps = training_lengths(Path(io.load_params("paths", PathsParams).normalised))
+        except FileNotFoundError as err:
+            raise FileNotFoundError(
+                f"{err}; without --steps the trajectory lengths come from the training data "
+                "(run from the project root after `dvc repro`, or pass --steps N)"
+            ) from err
     request = request_demos(objects, steps, str(args.scenes))
     predicted = model.predict(request)
     io.write_user_table(predicted, TrajectoryRow, args.out)
