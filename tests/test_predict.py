@@ -58,6 +58,22 @@ def test_predicts_what_the_model_predicts_for_the_tables_scenes(
     assert (lengths == project.index.set_index("demo_id")["n_steps"]).all()
 
 
+def test_quaternions_typed_with_four_decimals_are_normalised(project: DemoSet) -> None:
+    """The README's example: rounded quaternions (norm off by ~1e-4) are accepted and
+    normalised; the prediction is the model's for the normalised scene."""
+    table = request_table(project)
+    table[["qx", "qy", "qz", "qw"]] = table[["qx", "qy", "qz", "qw"]].round(4)
+    table.to_csv("rounded.csv", index=False)
+    predict(["models/ridge", "rounded.csv", "out.csv"])
+    q = table[["qx", "qy", "qz", "qw"]].to_numpy()
+    scenes = project.scenes.copy()
+    scenes[["qx", "qy", "qz", "qw"]] = q / np.linalg.norm(q, axis=1, keepdims=True)
+    rounded = DemoSet(project.index, scenes, None)
+    expected = load_model("models/ridge").predict(rounded)
+    got = io.read_user_table("out.csv", TrajectoryRow)
+    np.testing.assert_array_equal(got[POSE], expected[POSE])
+
+
 def test_steps_flag_and_parquet_request(project: DemoSet) -> None:
     task = project.index["task"].iloc[0]
     one_task = project.select(project.index.loc[project.index["task"] == task, "demo_id"])
@@ -75,9 +91,9 @@ def test_bad_requests_name_the_file_row_and_column_and_write_nothing(project: De
     cases = {
         "no_task.csv": (table.drop(columns=["task"]), ContractError, r"no_task\.csv.*'task'"),
         "bad_q.csv": (
-            table.assign(qw=np.where(np.arange(len(table)) == 2, 0.5, table["qw"])),
-            ContractError,
-            r"bad_q\.csv.*row 2",
+            table.assign(qx=0.0, qy=0.0, qz=0.0, qw=np.where(np.arange(len(table)) == 2, 0.99, 1)),
+            ValueError,
+            r"bad_q\.csv: columns \['qx', 'qy', 'qz', 'qw'\] row 2: expected a unit quaternion",
         ),
         "two_tasks.csv": (
             table.assign(task=np.where(np.arange(len(table)) == 0, "other", table["task"])),

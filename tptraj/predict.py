@@ -24,16 +24,17 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from schemas.contract import validate_frame
+from schemas.contract import UNIT_QUAT_TOL, validate_frame
 from schemas.demos import IndexRow, SceneRow, TrajectoryRow
 from schemas.params.base import PathsParams
-from schemas.requests import SceneRequestRow
+from schemas.requests import QUAT_TOLERANCE, SceneRequestRow
 from tptraj import io
 from tptraj.cli import positive_int
 from tptraj.data import DemoSet
 from tptraj.models.protocol import load_model
 
 SCENE_ONLY = ["task"]  # request columns that describe the scene, not the object
+QUAT = ["qx", "qy", "qz", "qw"]
 
 
 def request_demos(objects: pd.DataFrame, steps: Mapping[str, int], source: str) -> DemoSet:
@@ -51,6 +52,7 @@ def request_demos(objects: pd.DataFrame, steps: Mapping[str, int], source: str) 
             f"{source}: scene {mixed[0]!r} (rows {rows.tolist()}) names tasks {names} in "
             "column 'task' (expected one task per scene)"
         )
+    objects = unit_quaternions(objects, source)
     task_of = dict(zip(objects["demo_id"].astype(str), objects["task"].astype(str), strict=True))
     unknown = sorted(set(task_of.values()) - set(steps))
     if unknown:
@@ -75,6 +77,23 @@ def request_demos(objects: pd.DataFrame, steps: Mapping[str, int], source: str) 
     validate_frame(index, IndexRow, f"{source} (as a demo index)")
     validate_frame(scenes, SceneRow, f"{source} (as scenes)")
     return DemoSet(index, scenes, None)
+
+
+def unit_quaternions(objects: pd.DataFrame, source: str) -> pd.DataFrame:
+    """`objects` with its rounded quaternions normalised; one farther than QUAT_TOLERANCE
+    from unit norm is an error naming its row (a typo, not rounding)."""
+    q = objects[QUAT].to_numpy(np.float64, copy=True)
+    norm = np.linalg.norm(q, axis=1)
+    bad = np.flatnonzero(~(np.abs(norm - 1.0) <= QUAT_TOLERANCE))
+    if len(bad):
+        raise ValueError(
+            f"{source}: columns {QUAT} row {int(bad[0])}: expected a unit quaternion "
+            f"(norm within {QUAT_TOLERANCE} of 1), got norm {norm[bad[0]]:.6g}"
+        )
+    # only those off the artifacts' tolerance: a unit quaternion keeps its bits
+    off = np.abs(norm - 1.0) > UNIT_QUAT_TOL
+    q[off] /= norm[off, None]
+    return objects.assign(**dict(zip(QUAT, q.T, strict=True)))
 
 
 def training_lengths(normalised: Path) -> dict[str, int]:
