@@ -74,6 +74,16 @@ def test_quaternions_typed_with_four_decimals_are_normalised(project: DemoSet) -
     np.testing.assert_array_equal(got[POSE], expected[POSE])
 
 
+def test_an_object_without_orientation_gets_the_identity(project: DemoSet) -> None:
+    table = request_table(project).assign(has_orientation=False, qx=0.0, qy=0.0, qz=0.0, qw=0.0)
+    table.to_csv("no_q.csv", index=False)
+    predict(["models/ridge", "no_q.csv", "out.csv"])
+    scenes = project.scenes.assign(has_orientation=False, qx=0.0, qy=0.0, qz=0.0, qw=1.0)
+    expected = load_model("models/ridge").predict(DemoSet(project.index, scenes, None))
+    got = io.read_user_table("out.csv", TrajectoryRow)
+    np.testing.assert_array_equal(got[POSE], expected[POSE])
+
+
 def test_steps_flag_and_parquet_request(project: DemoSet) -> None:
     task = project.index["task"].iloc[0]
     one_task = project.select(project.index.loc[project.index["task"] == task, "demo_id"])

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from schemas.contract import UNIT_QUAT_TOL, validate_frame
+from schemas.contract import QUAT_COLUMNS, UNIT_QUAT_TOL, validate_frame
 from schemas.demos import IndexRow, SceneRow, TrajectoryRow
 from schemas.params.base import PathsParams
 from schemas.requests import QUAT_TOLERANCE, SceneRequestRow
@@ -34,7 +34,7 @@ from tptraj.data import DemoSet
 from tptraj.models.protocol import load_model
 
 SCENE_ONLY = ["task"]  # request columns that describe the scene, not the object
-QUAT = ["qx", "qy", "qz", "qw"]
+QUAT = list(QUAT_COLUMNS)
 
 
 def request_demos(objects: pd.DataFrame, steps: Mapping[str, int], source: str) -> DemoSet:
@@ -81,8 +81,10 @@ def request_demos(objects: pd.DataFrame, steps: Mapping[str, int], source: str) 
 
 def unit_quaternions(objects: pd.DataFrame, source: str) -> pd.DataFrame:
     """`objects` with its rounded quaternions normalised; one farther than QUAT_TOLERANCE
-    from unit norm is an error naming its row (a typo, not rounding)."""
+    from unit norm is an error naming its row (a typo, not rounding). An object without an
+    orientation gets the identity, whatever its columns hold (schemas.demos)."""
     q = objects[QUAT].to_numpy(np.float64, copy=True)
+    q[~objects["has_orientation"].to_numpy(bool)] = (0.0, 0.0, 0.0, 1.0)
     norm = np.linalg.norm(q, axis=1)
     bad = np.flatnonzero(~(np.abs(norm - 1.0) <= QUAT_TOLERANCE))
     if len(bad):
