@@ -31,6 +31,8 @@ from schemas.requests import QUAT_TOLERANCE, SceneRequestRow
 from tptraj import io
 from tptraj.cli import positive_int
 from tptraj.data import DemoSet
+from tptraj.geometry import quat_normalise
+from tptraj.models.frames import task_n_steps
 from tptraj.models.protocol import load_model
 
 SCENE_ONLY = ["task"]  # request columns that describe the scene, not the object
@@ -94,23 +96,17 @@ def unit_quaternions(objects: pd.DataFrame, source: str) -> pd.DataFrame:
         )
     # only those off the artifacts' tolerance: a unit quaternion keeps its bits
     off = np.abs(norm - 1.0) > UNIT_QUAT_TOL
-    q[off] /= norm[off, None]
+    q[off] = quat_normalise(q[off])
     return objects.assign(**dict(zip(QUAT, q.T, strict=True)))
 
 
 def training_lengths(normalised: Path) -> dict[str, int]:
     """task -> n_steps of the training data in `normalised` (one length per task)."""
-    index = io.read_table(normalised / "index.parquet", IndexRow)
-    lengths = index.groupby("task")["n_steps"].unique()
-    out = {}
-    for task, values in lengths.items():
-        if len(values) != 1:
-            raise ValueError(
-                f"{normalised}/index.parquet: task {task!r} has demos of {sorted(values)} "
-                "steps (expected one length per task; pass --steps)"
-            )
-        out[str(task)] = int(values[0])
-    return out
+    demos = DemoSet.read(normalised, with_trajectories=False)
+    try:
+        return {str(t): task_n_steps(demos, t) for t in sorted(demos.index["task"].unique())}
+    except ValueError as err:
+        raise ValueError(f"{normalised}/index.parquet: {err} (or pass --steps)") from err
 
 
 def main(argv: list[str]) -> None:
