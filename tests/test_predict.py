@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -94,6 +95,43 @@ def test_steps_flag_and_parquet_request(project: DemoSet) -> None:
     assert len(got) == n_steps * len(one_task) and len(one_task) >= 2
     with pytest.raises(SystemExit):
         predict(["models/ridge", "request.parquet", "out.csv", "--steps", "0"])
+
+
+def test_steps_per_task(project: DemoSet) -> None:
+    """`--steps TASK=N` sets one task's length, the others keep their training length; with
+    every task given, the training data is not needed (params.yaml removed)."""
+    first = project.index.groupby("task")["n_steps"].first()
+    lengths = {str(task): int(n) for task, n in first.items()}
+    tasks = sorted(lengths)
+    assert len(tasks) >= 2, "the fixture should request two tasks"
+    request_table(project).to_csv("request.csv", index=False)
+    predict(["models/ridge", "request.csv", "default.csv"])
+    default = io.read_user_table("default.csv", TrajectoryRow)
+    predict(
+        ["models/ridge", "request.csv", "one.csv", "--steps", f"{tasks[0]}={lengths[tasks[0]]}"]
+    )
+    pd.testing.assert_frame_equal(io.read_user_table("one.csv", TrajectoryRow), default)
+    # the frame models refuse another length than their DTW one, naming it
+    with pytest.raises(ValueError, match=rf"asks for n_steps = 7, task '{tasks[1]}' was fitted"):
+        predict(["models/ridge", "request.csv", "out.csv", "--steps", f"{tasks[1]}=7"])
+    cases = {
+        (f"{tasks[0]}=3", f"{tasks[0]}=4"): rf"task '{tasks[0]}' given two lengths, 3 and 4",
+        ("3", "4"): r"one N for every task, got 3 and 4",
+        ("jugle=5",): r"task 'jugle' is not requested by any scene \(tasks: "
+        + re.escape(str(tasks)),
+    }
+    for specs, message in cases.items():
+        argv = [arg for spec in specs for arg in ("--steps", spec)]
+        with pytest.raises(ValueError, match=message):
+            predict(["models/ridge", "request.csv", "out.csv", *argv])
+    for bad in ("=5", "pick=0", "pick=x"):
+        with pytest.raises(SystemExit):
+            predict(["models/ridge", "request.csv", "out.csv", "--steps", bad])
+    assert not Path("out.csv").exists()
+    Path("params.yaml").unlink()
+    given = [arg for t in tasks for arg in ("--steps", f"{t}={lengths[t]}")]
+    predict(["models/ridge", "request.csv", "all.csv", *given])
+    pd.testing.assert_frame_equal(io.read_user_table("all.csv", TrajectoryRow), default)
 
 
 def test_bad_requests_name_the_file_row_and_column_and_write_nothing(project: DemoSet) -> None:

@@ -1,6 +1,6 @@
 """Predict the gripper's trajectory for new arrangements of objects with a trained model.
 
-    python -m tptraj.predict MODEL_DIR SCENES OUT [--steps N]
+    python -m tptraj.predict MODEL_DIR SCENES OUT [--steps N | --steps TASK=N ...]
 
 MODEL_DIR is a model as `train@<key>` saved it (`models/<key>/`; any method). SCENES is a CSV
 or Parquet table of the new scenes' objects, one row per object (`schemas.requests.
@@ -9,16 +9,17 @@ initial pose `x, y, z` (world mm) and `qx, qy, qz, qw` (scalar last), and `has_o
 OUT (.csv or .parquet) receives the predicted gripper poses, one row per scene and step
 (`schemas.demos.TrajectoryRow`, world mm), written atomically.
 
-Each trajectory has `--steps` steps, or, by default, its task's length in the training data
-(`paths.normalised` of ./params.yaml, so run it from the project root): the DTW-aligned length
-every method was fitted to, which the frame-based methods require.
+Each trajectory has its task's length in the training data (`paths.normalised` of
+./params.yaml, so run it from the project root): the DTW-aligned length every method was fitted
+to, which the frame-based methods require. `--steps N` sets every task's length instead, and
+`--steps TASK=N` (repeatable) one task's, the others keeping N or their training length.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 
 import numpy as np
@@ -100,6 +101,17 @@ def unit_quaternions(objects: pd.DataFrame, source: str) -> pd.DataFrame:
     return objects.assign(**dict(zip(QUAT, q.T, strict=True)))
 
 
+def training_lengths_of_project() -> dict[str, int]:
+    """task -> n_steps of the training data of the project in the working directory."""
+    try:
+        return training_lengths(Path(io.load_params("paths", PathsParams).normalised))
+    except FileNotFoundError as err:
+        raise FileNotFoundError(
+            f"{err}; without --steps the trajectory lengths come from the training data "
+            "(run from the project root after `dvc repro`, or pass --steps N)"
+        ) from err
+
+
 def training_lengths(normalised: Path) -> dict[str, int]:
     """task -> n_steps of the training data in `normalised` (one length per task)."""
     demos = DemoSet.read(normalised, with_trajectories=False)
@@ -109,26 +121,59 @@ def training_lengths(normalised: Path) -> dict[str, int]:
         raise ValueError(f"{normalised}/index.parquet: {err} (or pass --steps)") from err
 
 
+def steps_spec(text: str) -> tuple[str | None, int]:
+    """argparse `type=` for --steps: `N` (every task) or `TASK=N` (one task)."""
+    task, sep, count = text.rpartition("=")
+    if sep and not task:
+        raise argparse.ArgumentTypeError(f"expected N or TASK=N, got {text!r}")
+    return (task if sep else None), positive_int(count)
+
+
+def requested_lengths(
+    tasks: list[str], specs: list[tuple[str | None, int]], training: Callable[[], dict[str, int]]
+) -> dict[str, int]:
+    """task -> n_steps for each of `tasks`: its `TASK=N` spec, else the bare `N`, else its
+    training length (`training()` is only called when some task needs it)."""
+    per_task: dict[str, int] = {}
+    every: int | None = None
+    for task, count in specs:
+        if task is None:
+            if every is not None and every != count:
+                raise ValueError(f"--steps: expected one N for every task, got {every} and {count}")
+            every = count
+        elif per_task.setdefault(task, count) != count:
+            raise ValueError(
+                f"--steps: task {task!r} given two lengths, {per_task[task]} and {count}"
+            )
+    unknown = sorted(set(per_task) - set(tasks))
+    if unknown:
+        raise ValueError(
+            f"--steps: task {unknown[0]!r} is not requested by any scene (tasks: {sorted(tasks)})"
+        )
+    given = {t: n for t in tasks if (n := per_task.get(t, every)) is not None}
+    # a task the training data lacks stays without a length: request_demos names it
+    return {**training(), **given} if len(given) < len(tasks) else given
+
+
 def main(argv: list[str]) -> None:
     parser = argparse.ArgumentParser(prog="python -m tptraj.predict", description=__doc__)
     parser.add_argument("model_dir", type=Path, help="a trained model, e.g. models/tp_transformer")
     parser.add_argument("scenes", type=Path, help="the scenes' objects (.csv or .parquet)")
     parser.add_argument("out", type=Path, help="the predicted trajectories (.csv or .parquet)")
-    parser.add_argument("--steps", type=positive_int, help="trajectory length in steps")
+    parser.add_argument(
+        "--steps",
+        type=steps_spec,
+        action="append",
+        default=[],
+        metavar="N | TASK=N",
+        help="trajectory length in steps, of every task (N) or of one (TASK=N, repeatable)",
+    )
     args = parser.parse_args(argv)
 
     model = load_model(args.model_dir)
     objects = io.read_user_table(args.scenes, SceneRequestRow)
-    if args.steps is not None:
-        steps = {str(task): args.steps for task in objects["task"].unique()}
-    else:
-        try:
-            steps = training_lengths(Path(io.load_params("paths", PathsParams).normalised))
-        except FileNotFoundError as err:
-            raise FileNotFoundError(
-                f"{err}; without --steps the trajectory lengths come from the training data "
-                "(run from the project root after `dvc repro`, or pass --steps N)"
-            ) from err
+    tasks = [str(task) for task in objects["task"].unique()]
+    steps = requested_lengths(tasks, args.steps, training_lengths_of_project)
     request = request_demos(objects, steps, str(args.scenes))
     predicted = model.predict(request)
     io.write_user_table(predicted, TrajectoryRow, args.out)
