@@ -24,7 +24,13 @@ from tptraj.geometry import (
     quat_rotate,
     quat_to_matrix,
 )
-from tptraj.models.frames import FrameSpec, frame_names, frame_transforms, poses_to_local
+from tptraj.models.frames import (
+    FrameSpec,
+    frame_names,
+    frame_transforms,
+    poses_to_local,
+    task_n_steps,
+)
 from tptraj.models.gaussian import fit_tp_gmm, gaussian_product, gmr
 from tptraj.models.kmp import KMPModel, kmp_predict
 from tptraj.models.reference import (
@@ -233,6 +239,18 @@ def test_frames_position_only_and_paired(lab) -> None:
     assert np.abs(np.abs(matrix_to_quat(rot[0, 1]) @ q_box) - 1) < 1e-12
     names = frame_names(reach.scenes, reach.demo_ids, FrameSpec(True, True, True))
     assert names == ["box1", "cup1", "box1>cup1", "cup1>box1", "world"]
+
+
+def test_task_n_steps_names_the_lengths_as_plain_integers(lab) -> None:
+    world, _ = lab
+    push = world.task("push")
+    assert task_n_steps(push, "push") == int(push.index["n_steps"].iloc[0])
+    index = push.index.assign(n_steps=np.where(np.arange(len(push)) == 0, 7, 9))
+    mixed = DemoSet(index, push.scenes, None)
+    with pytest.raises(ValueError, match=r"task 'push': demos have different n_steps \[7, 9\]"):
+        task_n_steps(mixed, "push")
+    with pytest.raises(ValueError, match=r"task 'juggle': no demos \(tasks: \['push'\]\)"):
+        task_n_steps(mixed, "juggle")
 
 
 # --- accuracy against the generator's truth ------------------------------------------------

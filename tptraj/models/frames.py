@@ -220,13 +220,15 @@ def step_time(n_steps: int) -> FloatArray:
 
 
 def task_n_steps(demos: DemoSet, task: str) -> int:
-    steps = demos.index.loc[demos.index["task"] == task, "n_steps"].unique()
+    steps = sorted(int(n) for n in demos.index.loc[demos.index["task"] == task, "n_steps"].unique())
+    if not steps:
+        raise ValueError(f"task {task!r}: no demos (tasks: {sorted(map(str, demos.tasks))})")
     if len(steps) != 1:
         raise ValueError(
-            f"task {task!r}: demos have different n_steps {sorted(steps)}; "
+            f"task {task!r}: demos have different n_steps {steps}; "
             "expected DTW-aligned demos of one length per task"
         )
-    return int(steps[0])
+    return steps[0]
 
 
 def rate_hz(demos: DemoSet) -> float:
