@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -14,7 +15,14 @@ import yaml
 from stages import fingerprint as fingerprint_stage
 from tests.test_pipeline_e2e import run, stages_run
 from tptraj import io
-from tptraj.codedeps import FIRST_PARTY, PROJECT_ROOT, code_closure, fingerprint, runs_code
+from tptraj.codedeps import (
+    FIRST_PARTY,
+    PROJECT_ROOT,
+    code_closure,
+    fingerprint,
+    foreign_code,
+    runs_code,
+)
 from tptraj.models.registry import MODULES as MODEL_MODULES
 
 
@@ -176,6 +184,40 @@ def test_the_stage_refuses_a_target_that_is_not_a_name(
         fingerprint_stage.main(["prints", "../x.py"])
     with pytest.raises(SystemExit, match="usage"):
         fingerprint_stage.main(["prints"])
+
+
+def test_the_stage_refuses_to_fingerprint_another_checkouts_code(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A project whose Python imports the first-party code from elsewhere (here: this
+    checkout) is refused while that code differs from the project's own copy, naming the
+    file; once the copies are equal, the stage writes its JSON. A project without its own
+    copy of a package (a test's temp copy of the benchmark) is not checked."""
+    repo = tmp_path / "clone"
+    work = repo / "benchmarks" / "bench"
+    work.mkdir(parents=True)
+    (repo / "pyproject.toml").write_text("")
+    monkeypatch.chdir(work)
+    closure = code_closure("python -m stages.filter", work)
+    assert foreign_code(closure, repo) == []  # holds none of the packages
+    (repo / "tptraj").mkdir()
+    with pytest.raises(SystemExit, match=r"stages\.filter'.* imports .*, which differs from"):
+        fingerprint_stage.main(["prints", "stages.filter"])
+    for path in closure:
+        copy = repo / path.relative_to(PROJECT_ROOT)
+        copy.parent.mkdir(parents=True, exist_ok=True)
+        copy.write_bytes(path.read_bytes())
+    assert foreign_code(closure, repo) == [] and foreign_code(closure, PROJECT_ROOT) == []
+    edited = repo / "tptraj" / "io.py"
+    edited.write_bytes(edited.read_bytes() + b"# edited in the clone\n")
+    assert foreign_code(closure, repo) == [PROJECT_ROOT / "tptraj" / "io.py"]
+    io_py = re.escape(str(PROJECT_ROOT / "tptraj" / "io.py"))
+    with pytest.raises(SystemExit, match=rf"imports {io_py}, which differs"):
+        fingerprint_stage.main(["prints", "stages.filter"])
+    assert not (work / "prints").exists()
+    edited.write_bytes((PROJECT_ROOT / "tptraj" / "io.py").read_bytes())
+    fingerprint_stage.main(["prints", "stages.filter"])
+    assert (work / "prints" / "stages.filter.json").is_file()
 
 
 FINGERPRINTED_DAG = """

@@ -155,6 +155,27 @@ def fingerprint(files: Iterable[Path], base: Path) -> dict[str, str]:
     return dict(sorted(out.items()))
 
 
+def foreign_code(files: Iterable[Path], project: Path, root: Path = PROJECT_ROOT) -> list[Path]:
+    """The files of a closure under `root` (where this Python imports the first-party
+    packages from) whose copy at the same place in `project` is missing or different, for the
+    packages `project` holds: code the stages would run although the project has other code
+    (an environment installed from another checkout). Empty when `root` is `project`."""
+    if root.resolve() == project.resolve():
+        return []
+    out = []
+    for path in sorted(files):
+        try:
+            rel = path.resolve().relative_to(root.resolve())
+        except ValueError:  # a script of the stage's own folder
+            continue
+        own = project / rel
+        if (project / rel.parts[0]).is_dir() and (
+            not own.is_file() or own.read_bytes() != path.read_bytes()
+        ):
+            out.append(path)
+    return out
+
+
 def fingerprint_commands(target: str, models: Iterable[str] = ()) -> dict[str, str]:
     """{fingerprint name: the command it covers} for a `stages.fingerprint` TARGET: a script
     (`score.py`: `python score.py`), a module (`stages.filter`: `python -m stages.filter`), or
