@@ -156,7 +156,11 @@ def requested_lengths(
 
 
 def main(argv: list[str]) -> None:
-    parser = argparse.ArgumentParser(prog="python -m tptraj.predict", description=__doc__)
+    parser = argparse.ArgumentParser(
+        prog="python -m tptraj.predict",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,  # keep the layout of __doc__
+    )
     parser.add_argument("model_dir", type=Path, help="a trained model, e.g. models/tp_transformer")
     parser.add_argument("scenes", type=Path, help="the scenes' objects (.csv or .parquet)")
     parser.add_argument("out", type=Path, help="the predicted trajectories (.csv or .parquet)")
@@ -165,7 +169,7 @@ def main(argv: list[str]) -> None:
         type=steps_spec,
         action="append",
         default=[],
-        metavar="N | TASK=N",
+        metavar="N|TASK=N",
         help="trajectory length in steps, of every task (N) or of one (TASK=N, repeatable)",
     )
     args = parser.parse_args(argv)
