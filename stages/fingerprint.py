@@ -64,8 +64,8 @@ def main(argv: list[str]) -> None:
                 raise SystemExit(
                     f"stages.fingerprint: {command!r} imports {foreign[0]}, which differs from "
                     f"(or is missing in) this project {project}: this Python runs the code of "
-                    f"another checkout ({PROJECT_ROOT}); install this one (`make run` creates its .venv, or "
-                    "`pip install -e .` here) or use its .venv"
+                    f"another checkout ({PROJECT_ROOT}); install this one (`make run` creates "
+                    "its .venv, or `pip install -e .` here) or use its .venv"
                 )
             files = fingerprint(closure, cwd)
             io.write_json({"command": command, "files": files}, out_dir / f"{name}.json")

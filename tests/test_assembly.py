@@ -226,7 +226,7 @@ def test_aggregate_follows_the_protocol_on_hand_numbers():
     assert out["overall"]["ade_mm"]["std"] == pytest.approx(np.std([27.5, 50.0], ddof=1))
     one = aggregate(per_demo[per_demo["seed"] == 1])["m"]
     assert one["overall"]["ade_mm"]["std"] is None and one["overall"]["ade_mm"]["n_seeds"] == 1
-    with pytest.raises(ValueError, match="task 'B' has seeds"):
+    with pytest.raises(ValueError, match=r"task 'B' has seeds \[1\], other tasks have \[1, 2\]"):
         aggregate(per_demo.drop(index=per_demo.index[-1]))
 
 

@@ -139,13 +139,13 @@ def aggregate(per_demo: pd.DataFrame) -> dict[str, Any]:
     per_seed = per_demo.groupby(["model", "task", "seed"])[["ade_mm", "ndq"]].mean().reset_index()
     out: dict[str, Any] = {}
     for model, m in per_seed.groupby("model", sort=True):
-        seeds = sorted(m["seed"].unique())
+        seeds = sorted(int(s) for s in m["seed"].unique())
         tasks: dict[str, Any] = {}
         for task, g in m.groupby("task", sort=True):
-            if sorted(g["seed"]) != seeds:
+            if (task_seeds := sorted(int(s) for s in g["seed"])) != seeds:
                 raise ValueError(
-                    f"aggregate: model {model!r} task {task!r} has seeds "
-                    f"{sorted(g['seed'])}, other tasks have {seeds}"
+                    f"aggregate: model {model!r} task {task!r} has seeds {task_seeds}, "
+                    f"other tasks have {seeds}"
                 )
             g = g.sort_values("seed")
             n_demos = per_demo[(per_demo["model"] == model) & (per_demo["task"] == task)]
