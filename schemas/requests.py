@@ -3,9 +3,10 @@
 One row per object of a new arrangement: which scene and task it belongs to, and the object's
 initial pose in world coordinates (mm, scalar-last quaternion), as fit_poses writes a recorded
 demo's scene. `has_orientation` false says the object's orientation is unknown (its quaternion
-columns then hold the identity, as in `schemas.demos`). A quaternion typed with a few decimals
-is not unit to the artifacts' 1e-6, so the table's rule is looser (`QUAT_TOLERANCE`), and
-`tptraj.predict` normalises each one.
+columns then hold the identity, as in `schemas.demos`); `tptraj.predict.read_request` fills both
+when the table leaves them out. A quaternion typed with a few decimals is not unit to the
+artifacts' 1e-6, so the table's rule is looser (`QUAT_TOLERANCE`), and `tptraj.predict`
+normalises each one.
 """
 
 from __future__ import annotations

@@ -85,6 +85,43 @@ def test_an_object_without_orientation_gets_the_identity(project: DemoSet) -> No
     np.testing.assert_array_equal(got[POSE], expected[POSE])
 
 
+def test_the_orientation_columns_may_be_left_out(project: DemoSet) -> None:
+    """Without `has_orientation` an object has its quaternion; without the quaternion columns
+    too, every object is position-only: the same predictions as the explicit tables."""
+    table = request_table(project)
+    got = {}
+    for source, df in {
+        "explicit.csv": table.assign(has_orientation=True),
+        "no_flag.parquet": table.drop(columns=["has_orientation"]),
+        "position_only.csv": table.assign(has_orientation=False, qx=0.0, qy=0.0, qz=0.0, qw=1.0),
+        "no_quaternions.csv": table.drop(columns=["qx", "qy", "qz", "qw", "has_orientation"]),
+    }.items():
+        if source.endswith(".csv"):
+            df.to_csv(source, index=False)
+        else:
+            df.to_parquet(source)
+        predict(["models/ridge", source, "out.csv"])
+        got[source.split(".")[0]] = io.read_user_table("out.csv", TrajectoryRow)
+        Path("out.csv").unlink()
+    pd.testing.assert_frame_equal(got["no_flag"], got["explicit"])
+    pd.testing.assert_frame_equal(got["no_quaternions"], got["position_only"])
+    assert not got["explicit"][POSE].equals(got["position_only"][POSE])
+    table.drop(columns=["qw"]).to_csv("three.csv", index=False)
+    with pytest.raises(
+        ValueError, match=r"three\.csv: columns \['qx', 'qy', 'qz'\] without \['qw'\]"
+    ):
+        predict(["models/ridge", "three.csv", "out.csv"])
+    flags = np.arange(len(table)) == 3
+    table.drop(columns=["qx", "qy", "qz", "qw"]).assign(has_orientation=flags).to_csv(
+        "flag.csv", index=False
+    )
+    with pytest.raises(
+        ValueError, match=r"flag\.csv: column 'has_orientation' row 3: expected false"
+    ):
+        predict(["models/ridge", "flag.csv", "out.csv"])
+    assert not Path("out.csv").exists()
+
+
 def test_steps_flag_and_parquet_request(project: DemoSet) -> None:
     task = project.index["task"].iloc[0]
     one_task = project.select(project.index.loc[project.index["task"] == task, "demo_id"])

@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 import os
 import secrets
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
 from typing import IO, Any, TypeVar
@@ -142,21 +142,38 @@ def read_table(path: PathLike, model: type[ArtifactRow]) -> pd.DataFrame:
     return df
 
 
-def read_user_table(path: PathLike, model: type[ArtifactRow]) -> pd.DataFrame:
+def _user_table_suffix(p: Path) -> str:
+    if p.suffix not in (".csv", ".parquet"):
+        raise ValueError(f"{p}: expected a .csv or .parquet table, got suffix {p.suffix!r}")
+    if not p.is_file():
+        raise FileNotFoundError(f"{p}: not found")
+    return p.suffix
+
+
+def user_table_columns(path: PathLike) -> list[str]:
+    """The column names of a user's CSV or Parquet table (its header only)."""
+    p = Path(path)
+    if _user_table_suffix(p) == ".csv":
+        return [str(c) for c in pd.read_csv(p, nrows=0).columns]
+    return list(pq.read_schema(p).names)
+
+
+def read_user_table(
+    path: PathLike, model: type[ArtifactRow], defaults: Mapping[str, Any] | None = None
+) -> pd.DataFrame:
     """A table a user wrote (CSV, or Parquet without this project's schema metadata), checked
     against `model`'s columns and rules; errors name the file, the column and the row (0: the
-    first data row)."""
+    first data row). defaults: {column: value} for the columns the table may leave out."""
     p = Path(path)
     if not p.is_file():
         raise FileNotFoundError(f"{p}: not found (expected a {model.__name__} table)")
     kinds = {s.name: s.kind for s in column_specs(model)}
-    if p.suffix == ".csv":
+    if _user_table_suffix(p) == ".csv":
         # text columns stay text ("001" is a name, not 1); the rest as pandas reads it
         df = pd.read_csv(p, dtype={c: str for c, k in kinds.items() if k == "str"})
-    elif p.suffix == ".parquet":
-        df = pq.read_table(p).to_pandas()
     else:
-        raise ValueError(f"{p}: expected a .csv or .parquet table, got suffix {p.suffix!r}")
+        df = pq.read_table(p).to_pandas()
+    df = df.assign(**{c: v for c, v in (defaults or {}).items() if c not in df.columns})
     for col, kind in kinds.items():
         if col not in df.columns:
             continue

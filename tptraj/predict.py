@@ -5,9 +5,9 @@
 MODEL_DIR is a model as `train@<key>` saved it (`models/<key>/`; any method). SCENES is a CSV
 or Parquet table of the new scenes' objects, one row per object (`schemas.requests.
 SceneRequestRow`): `demo_id` (the scene's name), `task`, `individual`, `object_type`, the
-initial pose `x, y, z` (world mm) and `qx, qy, qz, qw` (scalar last), and `has_orientation`.
-OUT (.csv or .parquet) receives the predicted gripper poses, one row per scene and step
-(`schemas.demos.TrajectoryRow`, world mm), written atomically.
+initial pose `x, y, z` (world mm) and `qx, qy, qz, qw` (scalar last), and `has_orientation`
+(both may be left out: `read_request`). OUT (.csv or .parquet) receives the predicted gripper
+poses, one row per scene and step (`schemas.demos.TrajectoryRow`, world mm), written atomically.
 
 Each trajectory has its task's length in the training data (`paths.normalised` of
 ./params.yaml, so run it from the project root): the DTW-aligned length every method was fitted
@@ -38,6 +38,7 @@ from tptraj.models.protocol import load_model
 
 SCENE_ONLY = ["task"]  # request columns that describe the scene, not the object
 QUAT = list(QUAT_COLUMNS)
+IDENTITY = (0.0, 0.0, 0.0, 1.0)
 
 
 def request_demos(objects: pd.DataFrame, steps: Mapping[str, int], source: str) -> DemoSet:
@@ -82,12 +83,37 @@ def request_demos(objects: pd.DataFrame, steps: Mapping[str, int], source: str) 
     return DemoSet(index, scenes, None)
 
 
+def read_request(path: Path) -> pd.DataFrame:
+    """The SceneRequestRow table at `path`. The orientation columns may be left out: without
+    `qx, qy, qz, qw` every object is position-only (the identity, `has_orientation` false);
+    without `has_orientation` an object has an orientation where the quaternion columns are
+    given."""
+    columns = io.user_table_columns(path)
+    given = [c for c in QUAT if c in columns]
+    if given and len(given) < len(QUAT):
+        raise ValueError(
+            f"{path}: columns {given} without {[c for c in QUAT if c not in given]} "
+            f"(expected all of {QUAT}, or none for position-only objects)"
+        )
+    defaults: dict[str, float | bool] = {"has_orientation": bool(given)}
+    if not given:
+        defaults.update(zip(QUAT, IDENTITY, strict=True))
+    objects = io.read_user_table(path, SceneRequestRow, defaults)
+    oriented = np.flatnonzero(objects["has_orientation"].to_numpy(bool))
+    if not given and len(oriented):
+        raise ValueError(
+            f"{path}: column 'has_orientation' row {int(oriented[0])}: expected false "
+            f"(the table has no quaternion columns {QUAT}), got true"
+        )
+    return objects
+
+
 def unit_quaternions(objects: pd.DataFrame, source: str) -> pd.DataFrame:
     """`objects` with its rounded quaternions normalised; one farther than QUAT_TOLERANCE
     from unit norm is an error naming its row (a typo, not rounding). An object without an
     orientation gets the identity, whatever its columns hold (schemas.demos)."""
     q = objects[QUAT].to_numpy(np.float64, copy=True)
-    q[~objects["has_orientation"].to_numpy(bool)] = (0.0, 0.0, 0.0, 1.0)
+    q[~objects["has_orientation"].to_numpy(bool)] = IDENTITY
     norm = np.linalg.norm(q, axis=1)
     bad = np.flatnonzero(~(np.abs(norm - 1.0) <= QUAT_TOLERANCE))
     if len(bad):
@@ -175,7 +201,7 @@ def main(argv: list[str]) -> None:
     args = parser.parse_args(argv)
 
     model = load_model(args.model_dir)
-    objects = io.read_user_table(args.scenes, SceneRequestRow)
+    objects = read_request(args.scenes)
     tasks = [str(task) for task in objects["task"].unique()]
     steps = requested_lengths(tasks, args.steps, training_lengths_of_project)
     request = request_demos(objects, steps, str(args.scenes))
