@@ -122,6 +122,44 @@ def test_the_orientation_columns_may_be_left_out(project: DemoSet) -> None:
     assert not Path("out.csv").exists()
 
 
+def test_a_type_recorded_position_only_stays_so(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Where the training data has a type only without orientation, a request that leaves
+    `has_orientation` out gets false for it (the same prediction as the explicit table), and
+    one that marks it true is refused, naming the row and the type."""
+    val = make_project(tmp_path, {"tpgmm": {"up_axis": "y"}})
+    monkeypatch.chdir(tmp_path)
+    for folder in ("data/normalised", "data/augmented"):
+        demos = DemoSet.read(folder)
+        plate = demos.scenes["object_type"] == "plate"
+        scenes = demos.scenes.copy()
+        scenes.loc[plate, ["qx", "qy", "qz", "qw", "has_orientation"]] = (0.0, 0.0, 0.0, 1.0, False)
+        DemoSet(demos.index, scenes, demos.trajectories).write(folder)
+    train(["tpgmm"])
+    table = request_table(val)
+    is_plate = (table["object_type"] == "plate").to_numpy()
+    assert is_plate.any() and not is_plate.all()
+    table.assign(has_orientation=~is_plate).to_csv("explicit.csv", index=False)
+    table.drop(columns=["has_orientation"]).to_csv("no_flag.csv", index=False)
+    predict(["models/tpgmm", "explicit.csv", "explicit_out.csv"])
+    predict(["models/tpgmm", "no_flag.csv", "no_flag_out.csv"])
+    explicit = io.read_user_table("explicit_out.csv", TrajectoryRow)
+    pd.testing.assert_frame_equal(io.read_user_table("no_flag_out.csv", TrajectoryRow), explicit)
+    # the plate's frame would turn with its quaternion: another prediction
+    table.assign(has_orientation=True).to_csv("all_true.csv", index=False)
+    scenes = val.scenes.assign(has_orientation=True)
+    oriented = load_model("models/tpgmm").predict(DemoSet(val.index, scenes, None))
+    assert np.abs(oriented[POSE].to_numpy() - explicit[POSE].to_numpy()).max() > 1.0
+    first = int(np.argmax(is_plate))
+    with pytest.raises(
+        ValueError,
+        match=rf"all_true\.csv: column 'has_orientation' row {first}: expected false for "
+        r"object type 'plate', which every training demo has position-only",
+    ):
+        predict(["models/tpgmm", "all_true.csv", "out.csv"])
+
+
 def test_steps_flag_and_parquet_request(project: DemoSet) -> None:
     task = project.index["task"].iloc[0]
     one_task = project.select(project.index.loc[project.index["task"] == task, "demo_id"])

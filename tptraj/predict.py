@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Collection, Mapping
 from pathlib import Path
 
 import numpy as np
@@ -83,11 +83,12 @@ def request_demos(objects: pd.DataFrame, steps: Mapping[str, int], source: str) 
     return DemoSet(index, scenes, None)
 
 
-def read_request(path: Path) -> pd.DataFrame:
+def read_request(path: Path, position_only: Collection[str] = frozenset()) -> pd.DataFrame:
     """The SceneRequestRow table at `path`. The orientation columns may be left out: without
     `qx, qy, qz, qw` every object is position-only (the identity, `has_orientation` false);
     without `has_orientation` an object has an orientation where the quaternion columns are
-    given."""
+    given, unless its type is in `position_only` (the types the training data has only
+    without one), which a table may not mark true either: the model never learned it."""
     columns = io.user_table_columns(path)
     given = [c for c in QUAT if c in columns]
     if given and len(given) < len(QUAT):
@@ -99,11 +100,21 @@ def read_request(path: Path) -> pd.DataFrame:
     if not given:
         defaults.update(zip(QUAT, IDENTITY, strict=True))
     objects = io.read_user_table(path, SceneRequestRow, defaults)
-    oriented = np.flatnonzero(objects["has_orientation"].to_numpy(bool))
-    if not given and len(oriented):
+    untrained = objects["object_type"].isin(list(position_only)).to_numpy()
+    if "has_orientation" not in columns:
+        objects = objects.assign(has_orientation=objects["has_orientation"] & ~untrained)
+    oriented = objects["has_orientation"].to_numpy(bool)
+    if not given and oriented.any():
         raise ValueError(
-            f"{path}: column 'has_orientation' row {int(oriented[0])}: expected false "
+            f"{path}: column 'has_orientation' row {int(np.argmax(oriented))}: expected false "
             f"(the table has no quaternion columns {QUAT}), got true"
+        )
+    if (oriented & untrained).any():
+        row = int(np.argmax(oriented & untrained))
+        raise ValueError(
+            f"{path}: column 'has_orientation' row {row}: expected false for object type "
+            f"{objects['object_type'].iloc[row]!r}, which every training demo has position-only "
+            "(the model never learned its orientation), got true"
         )
     return objects
 
@@ -127,10 +138,12 @@ def unit_quaternions(objects: pd.DataFrame, source: str) -> pd.DataFrame:
     return objects.assign(**dict(zip(QUAT, q.T, strict=True)))
 
 
-def training_lengths_of_project() -> dict[str, int]:
-    """task -> n_steps of the training data of the project in the working directory."""
+def training_data_of_project() -> tuple[DemoSet, Path]:
+    """The training data (no trajectories) of the project in the working directory, and its
+    folder (`paths.normalised` of ./params.yaml)."""
     try:
-        return training_lengths(Path(io.load_params("paths", PathsParams).normalised))
+        normalised = Path(io.load_params("paths", PathsParams).normalised)
+        return DemoSet.read(normalised, with_trajectories=False), normalised
     except FileNotFoundError as err:
         raise FileNotFoundError(
             f"{err}; without --steps the trajectory lengths come from the training data "
@@ -138,13 +151,19 @@ def training_lengths_of_project() -> dict[str, int]:
         ) from err
 
 
-def training_lengths(normalised: Path) -> dict[str, int]:
-    """task -> n_steps of the training data in `normalised` (one length per task)."""
-    demos = DemoSet.read(normalised, with_trajectories=False)
+def training_lengths(demos: DemoSet, normalised: Path) -> dict[str, int]:
+    """task -> n_steps of the training data `demos`, read from `normalised` (one length per
+    task)."""
     try:
         return {str(t): task_n_steps(demos, t) for t in sorted(demos.index["task"].unique())}
     except ValueError as err:
         raise ValueError(f"{normalised}/index.parquet: {err} (or pass --steps)") from err
+
+
+def position_only_types(demos: DemoSet) -> set[str]:
+    """The object types that no scene of `demos` has an orientation for."""
+    oriented = demos.scenes.groupby("object_type")["has_orientation"].any()
+    return {str(t) for t, has in oriented.items() if not has}
 
 
 def steps_spec(text: str) -> tuple[str | None, int]:
@@ -201,9 +220,22 @@ def main(argv: list[str]) -> None:
     args = parser.parse_args(argv)
 
     model = load_model(args.model_dir)
-    objects = read_request(args.scenes)
+    training: tuple[DemoSet, Path] | None = None
+    missing: FileNotFoundError | None = None
+    try:
+        training = training_data_of_project()
+    except FileNotFoundError as err:  # needed only for the lengths --steps does not give
+        missing = err
+    objects = read_request(args.scenes, position_only_types(training[0]) if training else set())
+
+    def lengths() -> dict[str, int]:
+        if training is None:
+            assert missing is not None
+            raise missing
+        return training_lengths(*training)
+
     tasks = [str(task) for task in objects["task"].unique()]
-    steps = requested_lengths(tasks, args.steps, training_lengths_of_project)
+    steps = requested_lengths(tasks, args.steps, lengths)
     request = request_demos(objects, steps, str(args.scenes))
     predicted = model.predict(request)
     io.write_user_table(predicted, TrajectoryRow, args.out)
