@@ -240,6 +240,10 @@ def test_bad_requests_name_the_file_row_and_column_and_write_nothing(project: De
     table.to_csv("request.csv", index=False)
     with pytest.raises(ValueError, match=r"out\.json: expected a \.csv or \.parquet output"):
         predict(["models/ridge", "request.csv", "out.json"])
+    with pytest.raises(
+        FileNotFoundError, match=r"absent\.csv: not found \(expected a SceneRequestRow"
+    ):
+        predict(["models/ridge", "absent.csv", "out.csv"])
     with pytest.raises(FileNotFoundError, match=r"models/nothing/config\.json"):
         predict(["models/nothing", "request.csv", "out.csv"])
     Path("params.yaml").unlink()

@@ -142,18 +142,19 @@ def read_table(path: PathLike, model: type[ArtifactRow]) -> pd.DataFrame:
     return df
 
 
-def _user_table_suffix(p: Path) -> str:
+def _user_table_suffix(p: Path, model: type[ArtifactRow]) -> str:
+    """The suffix of an existing user table, .csv or .parquet; errors name the file."""
+    if not p.is_file():
+        raise FileNotFoundError(f"{p}: not found (expected a {model.__name__} table)")
     if p.suffix not in (".csv", ".parquet"):
         raise ValueError(f"{p}: expected a .csv or .parquet table, got suffix {p.suffix!r}")
-    if not p.is_file():
-        raise FileNotFoundError(f"{p}: not found")
     return p.suffix
 
 
-def user_table_columns(path: PathLike) -> list[str]:
-    """The column names of a user's CSV or Parquet table (its header only)."""
+def user_table_columns(path: PathLike, model: type[ArtifactRow]) -> list[str]:
+    """The column names of a user's CSV or Parquet table of `model` rows (its header only)."""
     p = Path(path)
-    if _user_table_suffix(p) == ".csv":
+    if _user_table_suffix(p, model) == ".csv":
         return [str(c) for c in pd.read_csv(p, nrows=0).columns]
     return list(pq.read_schema(p).names)
 
@@ -165,10 +166,8 @@ def read_user_table(
     against `model`'s columns and rules; errors name the file, the column and the row (0: the
     first data row). defaults: {column: value} for the columns the table may leave out."""
     p = Path(path)
-    if not p.is_file():
-        raise FileNotFoundError(f"{p}: not found (expected a {model.__name__} table)")
     kinds = {s.name: s.kind for s in column_specs(model)}
-    if _user_table_suffix(p) == ".csv":
+    if _user_table_suffix(p, model) == ".csv":
         # text columns stay text ("001" is a name, not 1); the rest as pandas reads it
         df = pd.read_csv(p, dtype={c: str for c, k in kinds.items() if k == "str"})
     else:

@@ -89,7 +89,7 @@ def read_request(path: Path, position_only: Collection[str] = frozenset()) -> pd
     without `has_orientation` an object has an orientation where the quaternion columns are
     given, unless its type is in `position_only` (the types the training data has only
     without one), which a table may not mark true either: the model never learned it."""
-    columns = io.user_table_columns(path)
+    columns = io.user_table_columns(path, SceneRequestRow)
     given = [c for c in QUAT if c in columns]
     if given and len(given) < len(QUAT):
         raise ValueError(
