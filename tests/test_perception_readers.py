@@ -886,3 +886,54 @@ def test_labview_header_rejects(tmp_path: Path, head: str, message: str) -> None
     path.write_text(head + _lv_line(13, 2, SEEN, ZERO), newline="")
     with pytest.raises(NdiFormatError, match=re.escape(str(path)) + ".*" + message):
         read_labview_txt(path, "8700339")
+
+
+# --- a UTF-8 byte-order mark (a file saved from Excel as 'CSV UTF-8', or from Notepad) -------
+
+
+def _with_bom(path: Path, tmp_path: Path) -> Path:
+    copy = tmp_path / f"bom_{path.name}"
+    copy.write_bytes(b"\xef\xbb\xbf" + path.read_bytes())
+    return copy
+
+
+def _same_reading(a: object, b: object) -> None:
+    """Two readings of one file's content: every field but the path they were read from."""
+    fields_a, fields_b = vars(a), vars(b)
+    assert fields_a.keys() == fields_b.keys()
+    for name, value in fields_a.items():
+        if name == "path":
+            continue
+        if isinstance(value, np.ndarray):
+            assert np.array_equal(value, fields_b[name], equal_nan=True), name
+        else:
+            assert value == fields_b[name], name
+
+
+def test_a_byte_order_mark_is_skipped(tmp_path: Path) -> None:
+    """Before, its first header cell read '\\ufeffscorer' / '\\ufeffdemo_id' and the file was
+    refused with an error that printed the expected header (the mark is invisible)."""
+    rec = _recording()
+    track, capi = tmp_path / "track.csv", tmp_path / "gripper.csv"
+    track.write_text(writers.ndi_track_csv(rec))
+    capi.write_text(writers.ndi_capi_csv(rec))
+    for path, read in [
+        (track, lambda p: read_tracker(p, "gripper")),
+        (capi, lambda p: read_tracker(p, "gripper")),
+    ]:
+        _same_reading(read(path), read(_with_bom(path, tmp_path)))
+    demos = tmp_path / "demos.csv"
+    demos.write_text("demo_id,task,individuals,notes\nd1,pour,cup1=cup;pitcher1=pitcher,hi\n")
+    assert read_demos_csv(_with_bom(demos, tmp_path)) == read_demos_csv(demos)
+    calib = _calib(tmp_path, lambda d: None)
+    _same_reading(read_calibration(calib), read_calibration(_with_bom(calib, tmp_path)))
+
+
+@needs_real
+def test_real_files_with_a_byte_order_mark_read_as_without(tmp_path: Path) -> None:
+    for path in REAL_FILES:
+        _same_reading(
+            read_dlc_csv(path, pcutoff=0.1), read_dlc_csv(_with_bom(path, tmp_path), pcutoff=0.1)
+        )
+    log = next(REAL.glob("*.txt"))
+    _same_reading(read_labview_txt(log, "8700449"), read_tracker(_with_bom(log, tmp_path), "1"))

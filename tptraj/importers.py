@@ -24,6 +24,7 @@ import pandas as pd
 
 from schemas.params.importer import AssemblyImportParams, ImportPosesParams
 from tptraj.geometry import quat_continuous
+from tptraj.io import read_json
 
 QUAT = ["qx", "qy", "qz", "qw"]
 XYZ = ["x", "y", "z"]
@@ -667,14 +668,11 @@ def read_pose_level(folder: str | Path, params: ImportPosesParams) -> ImportResu
 
 def read_assembly(folder: str | Path, params: ImportPosesParams) -> ImportResult:
     """Read the assembly dataset folder (demos/objects/trajectories parquet + splits.json)."""
-    import json
-
     d = Path(folder)
     for name in ("demos.parquet", "objects.parquet", "trajectories.parquet", "splits.json"):
         if not (d / name).is_file():
             raise FileNotFoundError(f"{d}: assembly dataset file {name} not found")
-    with open(d / "splits.json", encoding="utf-8") as handle:
-        splits = json.load(handle)
+    splits = read_json(d / "splits.json")
     tables = []
     for name in ("demos", "objects", "trajectories"):
         df = pd.read_parquet(d / f"{name}.parquet")

@@ -38,6 +38,14 @@ _CREATE_ATTEMPTS = 100
 P = TypeVar("P", bound=BaseModel)
 
 
+def open_text(path: PathLike) -> IO[str]:
+    """A text file opened for reading as UTF-8, with a leading byte-order mark skipped: a file
+    saved from Excel ('CSV UTF-8') or Notepad starts with one, and its first header cell would
+    otherwise read '\\ufeffscorer' and match nothing (or make JSON invalid). Lines end as written
+    (`newline=""`), which the csv module requires and `str.splitlines` handles."""
+    return open(path, encoding="utf-8-sig", newline="")
+
+
 def _create_beside(target: Path, suffix: str) -> Path:
     """Create an empty, uniquely named file beside `target` and return its path.
 
@@ -205,7 +213,7 @@ def write_json(obj: Any, path: PathLike) -> None:
 
 
 def read_json(path: PathLike) -> Any:
-    with open(path, encoding="utf-8") as handle:
+    with open_text(path) as handle:
         try:
             return json.load(handle)
         except json.JSONDecodeError as err:
@@ -257,7 +265,7 @@ def write_figures(figures: dict[str, Any], directory: PathLike, dpi: int) -> Non
 
 
 def read_params_file(path: PathLike = "params.yaml") -> dict[str, Any]:
-    with open(path, encoding="utf-8") as handle:
+    with open_text(path) as handle:
         data = yaml.safe_load(handle)
     if not isinstance(data, dict):
         raise ValueError(

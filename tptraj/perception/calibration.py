@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from tptraj.geometry import FloatArray, check_rotation_matrix, collinearity_ratio
-from tptraj.io import read_json
+from tptraj.io import open_text, read_json
 from tptraj.opencv_json import parse_matrix_node
 
 DIST_LENGTHS = (4, 5, 8, 12, 14)
@@ -232,7 +232,7 @@ class DemoEntry:
 def read_demos_csv(path: str | Path) -> list[DemoEntry]:
     """demos.csv: `demo_id,task,individuals,notes`, individuals as `inst=type;inst=type`."""
     p = str(path)
-    with open(path, encoding="utf-8", newline="") as handle:
+    with open_text(path) as handle:
         rows = list(csv.reader(handle))
     expected = ["demo_id", "task", "individuals", "notes"]
     if not rows or [c.strip() for c in rows[0]] != expected:

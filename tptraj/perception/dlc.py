@@ -18,6 +18,7 @@ import numpy as np
 import pandas as pd
 
 from tptraj.geometry import FloatArray
+from tptraj.io import open_text
 
 # formats.md §1.1: <video stem><scorer>[tracker][_filtered].(h5|csv)
 DLC_NAME_RE = re.compile(
@@ -177,7 +178,7 @@ def read_dlc_csv(
     (coordinates outside [−5, W+5]×[−5, H+5] are rejected), or None to skip it.
     """
     name = str(path)
-    with open(path, encoding="utf-8", newline="") as handle:
+    with open_text(path) as handle:
         head = [handle.readline() for _ in range(5)]
     variant = _sniff_header(name, head)
     n_head = len(variant)
@@ -271,7 +272,7 @@ def _read_body(
     name: str, path: str | Path, n_head: int, width: int
 ) -> tuple[np.ndarray, FloatArray]:
     """(frames (F,), values (F, width − 1)) of the data rows; empty cells are NaN."""
-    with open(path, encoding="utf-8", newline="") as handle:
+    with open_text(path) as handle:
         lines = handle.read().splitlines()[n_head:]
     # pandas pads a short row with NaN without a word: a truncated row must not pass as missing
     for r, line in enumerate(lines):

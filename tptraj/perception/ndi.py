@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from tptraj.geometry import FloatArray, quat_from_scalar_first
+from tptraj.io import open_text
 
 SENTINEL_ABS = 1e20
 QUAT_NORM_TOL = 1e-3
@@ -183,7 +184,7 @@ def read_ndi_track_csv(path: str | Path, tool: str | None = None) -> ToolTrack:
     block starts at a header cell beginning with 'Port'. `tool` picks the block whose port
     label contains it (required when there are several tools)."""
     p = str(path)
-    with open(path, encoding="utf-8-sig", newline="") as handle:
+    with open_text(path) as handle:
         rows = [r for r in csv.reader(handle)]
     if not rows:
         raise NdiFormatError(f"{p}: row 1: empty file (expected an NDI Track header)")
@@ -261,7 +262,7 @@ def read_ndi_capi_csv(path: str | Path, tool: str | None = None) -> ToolTrack:
     `timespec_s` + `timespec_ns` columns where a recorder added them, else NaN. Older samples
     write a missing transform without its Face# (`…,Port:1,Missing,,,,,,,,`), which is read too."""
     p = str(path)
-    with open(path, encoding="utf-8-sig", newline="") as handle:
+    with open_text(path) as handle:
         rows = [r for r in csv.reader(handle)]
     header = [c.strip() for c in rows[0]] if rows else []
     if not header or header[0] != "#Tools":
@@ -356,7 +357,7 @@ def read_labview_txt(path: str | Path, tool: str) -> ToolTrack:
     out of volume?`. `tool` is matched against the header's `Tool k :<rom path>` lines (e.g.
     '8700449') or is the tool number ('1', '2')."""
     p = str(path)
-    with open(path, encoding="utf-8", newline="") as handle:
+    with open_text(path) as handle:
         lines = handle.read().splitlines()
     roms: dict[int, str] = {}
     for r, text in enumerate(lines[:2], start=1):
@@ -422,6 +423,6 @@ def read_tracker(path: str | Path, tool: str) -> ToolTrack:
     otherwise NDI Track CSV (whose reader names what it expected)."""
     if Path(path).suffix.lower() == ".txt":
         return read_labview_txt(path, tool)
-    with open(path, encoding="utf-8-sig", newline="") as handle:
+    with open_text(path) as handle:
         capi = handle.readline().startswith("#Tools")
     return read_ndi_capi_csv(path, tool) if capi else read_ndi_track_csv(path, tool)
