@@ -10,6 +10,7 @@ from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
@@ -449,6 +450,18 @@ CALIB_REJECTS = [
         _rectified_undistorted,
         r"field 'rectified' is true but D1/D2 are not zero or R is not the identity",
     ),
+    (
+        "rectified_one_with_distortion",  # OpenCV's FileStorage writes true as 1
+        lambda d: d.update(rectified=1),
+        r"field 'rectified' is true but D1/D2 are not zero",
+    ),
+    ("rectified_two", lambda d: d.update(rectified=2), r"field 'rectified': expected true/false"),
+    (
+        "rectified_text",
+        lambda d: d.update(rectified="false"),
+        r"field 'rectified': expected true/false \(or 1/0, as OpenCV's FileStorage writes a "
+        r"bool\), got 'false'",
+    ),
     ("missing_field", lambda d: d.pop("image_width"), r"field 'image_width' missing"),
     ("missing_node", lambda d: d.pop("D2"), r"node 'D2': missing"),
     ("units", lambda d: d.update(units="m"), r"field 'units': expected 'mm'"),
@@ -464,6 +477,48 @@ def test_calibration_reject_rules(
     path = _calib(tmp_path, edit)
     with pytest.raises(CalibrationError, match=re.escape(str(path)) + ".*" + message):
         read_calibration(path)
+
+
+def test_session_files_written_by_opencv_filestorage(tmp_path: Path) -> None:
+    """formats.md §3 asks for OpenCV FileStorage JSON: files that OpenCV itself writes read as
+    ours do. FileStorage has no boolean, so `rectified` comes out as 0 (refused before)."""
+    syn.write_session(tmp_path / "ours")
+    ours = tmp_path / "ours" / "session"
+    cv = tmp_path / "cv"
+    cv.mkdir()
+    flags = cv2.FILE_STORAGE_WRITE | cv2.FILE_STORAGE_FORMAT_JSON
+    fs = cv2.FileStorage(str(cv / "calibration.json"), flags)
+    fs.write("format_version", 1)
+    fs.write("units", "mm")
+    fs.write("image_width", syn.W)
+    fs.write("image_height", syn.H)
+    for key, matrix in [("K1", syn.K), ("D1", syn.D[None]), ("K2", syn.K), ("D2", syn.D[None])]:
+        fs.write(key, matrix)
+    fs.write("R", syn.R_STEREO)
+    fs.write("T", syn.T_STEREO.reshape(3, 1))
+    fs.write("rectified", False)
+    fs.write("source", "tests.perception_synth")
+    fs.release()
+    assert '"rectified": 0' in (cv / "calibration.json").read_text()
+    calib = read_calibration(cv / "calibration.json")
+    assert calib.rectified is False
+    _same_reading(calib, read_calibration(ours / "calibration.json"))
+    fs = cv2.FileStorage(str(cv / "camera_to_world.json"), flags)
+    fs.write("T_world_cam", syn.T_WORLD_CAM)
+    fs.write("units", "mm")
+    fs.release()
+    assert np.array_equal(
+        read_camera_to_world(cv / "camera_to_world.json"),
+        read_camera_to_world(ours / "camera_to_world.json"),
+    )
+    fs = cv2.FileStorage(str(cv / "gripper_tool.json"), flags)
+    fs.write("units", "mm")
+    fs.write("tool", "gripper")
+    fs.write("T_tool_tip", syn.T_TOOL_TIP)
+    fs.release()
+    tool, tip = read_gripper_tool(cv / "gripper_tool.json")
+    assert tool == "gripper"
+    assert np.array_equal(tip, read_gripper_tool(ours / "gripper_tool.json")[1])
 
 
 def test_calibration_reads_and_warns(tmp_path: Path) -> None:

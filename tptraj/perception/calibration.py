@@ -120,8 +120,14 @@ def read_calibration(path: str | Path) -> StereoCalibration:
             f"{p}: node 'T': baseline ‖T‖ = {base:.4g} mm outside {lo:g}-{hi:g} mm{hint}"
         )
     rectified = doc["rectified"]
-    if not isinstance(rectified, bool):
-        raise CalibrationError(f"{p}: field 'rectified': expected true/false, got {rectified!r}")
+    # OpenCV's FileStorage has no boolean: it writes a bool (`fs.write("rectified", False)`, or
+    # C++'s `fs << "rectified" << false`) as the integer 0 or 1
+    if not isinstance(rectified, bool) and not (isinstance(rectified, int) and rectified in (0, 1)):
+        raise CalibrationError(
+            f"{p}: field 'rectified': expected true/false (or 1/0, as OpenCV's FileStorage "
+            f"writes a bool), got {rectified!r}"
+        )
+    rectified = bool(rectified)
     if rectified and (
         np.any(mats["D1"] != 0) or np.any(mats["D2"] != 0) or not np.allclose(mats["R"], np.eye(3))
     ):
