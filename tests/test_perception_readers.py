@@ -229,7 +229,11 @@ DLC_REJECTS = [
     # an integer-valued float is not an integer index either, on the fast (all-numeric) path
     ("index_float", _set(6, 1, "1.0"), r"row 6 column 1: index not integer"),
     # ... and a text cell elsewhere is blamed, not the clean index
-    ("text_cell_blamed", _set(6, 3, "n/a"), r"row 6 column 3: expected a number or an empty"),
+    (
+        "text_cell_blamed",
+        _set(6, 3, "n/a"),
+        r"row 6 column 3: expected a number, an empty cell or NaN",
+    ),
     (
         "index_not_increasing",
         _set(7, 1, "1"),
@@ -251,7 +255,11 @@ DLC_REJECTS = [
         lambda t: t.replace("likelihood", "z"),
         r"row 4 column 2: a 3D file \(x,y,z\) where a 2D file",
     ),
-    ("non_numeric_cell", _set(5, 3, "abc"), r"row 5 column 3: expected a number or an empty cell"),
+    (
+        "non_numeric_cell",
+        _set(5, 3, "abc"),
+        r"row 5 column 3: expected a number, an empty cell or NaN, got 'abc'",
+    ),
     (
         "short_row",
         lambda t: _edit_line(t, 7, lambda cells: cells[:-1]),
@@ -307,16 +315,18 @@ def test_dlc_quirks_normalise_to_missing(tmp_path: Path) -> None:
         "1,0.0,0.0,0.0,300,400,0.9",  # the 0,0,0 placeholder
         "2,100,200,0.3,300,400,0.9",  # below the cut-off
         "3,100,200,,300,400,0.9",  # no likelihood
-        "4,100,,0.9,300,400,0.9",
-    ]  # one coordinate only
+        "4,100,,0.9,300,400,0.9",  # one coordinate only
+        "5,NaN,NaN,1.0,300,400,0.9",  # NaN as MATLAB writes it (numpy: nan; C: -nan)
+        "6,nan,-nan,0.0,300,400,0.9",
+    ]
     path = tmp_path / "quirks.csv"
     path.write_text("\n".join(_dlc_text().splitlines()[:4] + rows) + "\n")
     t = read_dlc_csv(path, pcutoff=0.6, image_size=(1920, 1080))
     assert np.isnan(t.xy[:, 0]).all() and np.isnan(t.likelihood[:, 0]).all()
     assert np.isfinite(t.xy[:, 1]).all()
     assert t.normalised == {
-        "nan_xy": 2,
-        "nan_xy_likelihood_ge_cutoff": 2,
+        "nan_xy": 4,
+        "nan_xy_likelihood_ge_cutoff": 3,
         "zero_triplet": 1,
         "nan_likelihood": 1,
         "below_cutoff": 1,

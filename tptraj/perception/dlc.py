@@ -315,15 +315,20 @@ def _read_body(
         )
     frames = index_cells.astype(np.int64)
     _check_increasing(name, n_head, frames)
-    values = raw.iloc[:, 1:].replace(r"^\s*$", "nan", regex=True)
+    values = raw.iloc[:, 1:]
     numeric = values.apply(pd.to_numeric, errors="coerce").to_numpy(dtype=np.float64)
-    bad = np.isnan(numeric) & (values.to_numpy(dtype=str) != "nan")
+    # missing: an empty cell (as DLC writes it) or NaN in any spelling a script re-saving the
+    # file writes (numpy 'nan', MATLAB 'NaN', C's '-nan'); anything else unparsed is refused
+    spelled = np.char.lower(np.char.strip(values.to_numpy(dtype=str)))
+    missing = np.isin(spelled, ["", "nan", "-nan", "+nan"])
+    bad = np.isnan(numeric) & ~missing
     if bad.any():
         r, c = np.argwhere(bad)[0]
         raise DlcFormatError(
-            f"{name}: row {n_head + r + 1} column {c + 2}: expected a number "
-            f"or an empty cell, got {values.iat[r, c]!r}"
+            f"{name}: row {n_head + r + 1} column {c + 2}: expected a number, an empty cell "
+            f"or NaN, got {values.iat[r, c]!r}"
         )
+    numeric[missing] = np.nan
     return frames, numeric
 
 
