@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import types
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, ClassVar, Literal, Union, get_args, get_origin
 
@@ -126,70 +127,77 @@ def schema_metadata(model: type[ArtifactRow]) -> dict[bytes, bytes]:
     return {METADATA_KEY: json.dumps(payload, sort_keys=True).encode()}
 
 
-def _fail(artifact: str, column: str, rows: np.ndarray, values: Any, expected: str) -> None:
+def row_position(row: int) -> str:
+    """How an error names a table's row: its 0-based position (a user's CSV names its line)."""
+    return f"row {row}"
+
+
+RowName = Callable[[int], str]
+
+
+def _plain(value: Any) -> Any:
+    """A numpy scalar as the Python value it holds, so an error reads `nan`, not
+    `np.float64(nan)`."""
+    return value.item() if isinstance(value, np.generic) else value
+
+
+def _fail(
+    artifact: str,
+    column: str,
+    rows: np.ndarray,
+    values: Any,
+    expected: str,
+    row_name: RowName = row_position,
+) -> None:
     first = int(rows[0])
     raise ContractError(
-        f"{artifact}: column '{column}' row {first}: expected {expected}, got {values[first]!r}"
-        f" ({len(rows)} bad row{'s' if len(rows) != 1 else ''})"
+        f"{artifact}: column '{column}' {row_name(first)}: expected {expected}, got "
+        f"{_plain(values[first])!r} ({len(rows)} bad row{'s' if len(rows) != 1 else ''})"
     )
 
 
-def _check_column(artifact: str, spec: ColumnSpec, series: pd.Series) -> None:
+def _check_column(
+    artifact: str, spec: ColumnSpec, series: pd.Series, row_name: RowName = row_position
+) -> None:
     values = series.to_numpy()
+
+    def fail(rows: np.ndarray, expected: str) -> None:
+        _fail(artifact, spec.name, rows, values, expected, row_name)
+
     if spec.kind == "str":
         ok = np.fromiter((isinstance(v, str) for v in values), bool, len(values))
         if not ok.all():
-            _fail(artifact, spec.name, np.flatnonzero(~ok), values, "a string")
+            fail(np.flatnonzero(~ok), "a string")
         if spec.min_length:
             short = series.str.len().to_numpy() < spec.min_length
             if short.any():
-                _fail(
-                    artifact,
-                    spec.name,
-                    np.flatnonzero(short),
-                    values,
-                    f"a string of length >= {spec.min_length}",
-                )
+                fail(np.flatnonzero(short), f"a string of length >= {spec.min_length}")
     elif spec.kind == "bool":
         if series.dtype != bool:
             ok = np.fromiter((isinstance(v, bool | np.bool_) for v in values), bool, len(values))
-            _fail(
-                artifact,
-                spec.name,
-                np.flatnonzero(~ok) if not ok.all() else np.array([0]),
-                values,
-                "a boolean",
-            )
+            fail(np.flatnonzero(~ok) if not ok.all() else np.array([0]), "a boolean")
         return
     elif spec.kind == "int":
         if not pd.api.types.is_integer_dtype(series.dtype) or pd.api.types.is_bool_dtype(
             series.dtype
         ):
             bad_rows = np.flatnonzero(pd.isna(series).to_numpy()) if series.isna().any() else [0]
-            _fail(
-                artifact,
-                spec.name,
-                np.asarray(bad_rows),
-                values,
-                f"an integer column (dtype {series.dtype})",
-            )
+            fail(np.asarray(bad_rows), f"an integer column (dtype {series.dtype})")
         values = values.astype(np.float64)
     else:
         if not pd.api.types.is_numeric_dtype(series.dtype) or pd.api.types.is_bool_dtype(
             series.dtype
         ):
-            _fail(
-                artifact, spec.name, np.array([0]), values, f"a float column (dtype {series.dtype})"
-            )
+            fail(np.array([0]), f"a float column (dtype {series.dtype})")
         values = values.astype(np.float64)
         if spec.finite:
             bad = ~np.isfinite(values)
             if bad.any():
-                _fail(artifact, spec.name, np.flatnonzero(bad), values, "a finite number")
+                fail(np.flatnonzero(bad), "a finite number")
     if spec.allowed is not None:
         bad = ~np.isin(values, np.asarray(spec.allowed, dtype=object))
         if bad.any():
-            _fail(artifact, spec.name, np.flatnonzero(bad), values, f"one of {list(spec.allowed)}")
+            fail(np.flatnonzero(bad), f"one of {list(spec.allowed)}")
     checks = (
         ("ge", np.less, ">="),
         ("gt", np.less_equal, ">"),
@@ -201,12 +209,18 @@ def _check_column(artifact: str, spec: ColumnSpec, series: pd.Series) -> None:
         if bound is not None:
             bad = violates(values, bound)
             if bad.any():
-                _fail(artifact, spec.name, np.flatnonzero(bad), values, f"a value {word} {bound}")
+                fail(np.flatnonzero(bad), f"a value {word} {bound}")
 
 
-def validate_frame(df: pd.DataFrame, model: type[ArtifactRow], artifact: str | None = None) -> None:
+def validate_frame(
+    df: pd.DataFrame,
+    model: type[ArtifactRow],
+    artifact: str | None = None,
+    row_name: RowName = row_position,
+) -> None:
     """Check a whole table against its row model and table rules; raise ContractError naming
-    artifact, column, first bad row and value."""
+    artifact, column, first bad row and value. row_name: how to name the row at a position
+    (a user's CSV names the file's line)."""
     name = artifact or model.__name__
     specs = column_specs(model)
     expected = [s.name for s in specs]
@@ -220,20 +234,29 @@ def validate_frame(df: pd.DataFrame, model: type[ArtifactRow], artifact: str | N
         series = df[spec.name].reset_index(drop=True)
         if spec.kind != "float" and series.isna().any():
             rows = np.flatnonzero(series.isna().to_numpy())
-            _fail(name, spec.name, rows, series.to_numpy(), f"a {spec.kind} (no missing values)")
-        _check_column(name, spec, series)
-    _check_table_rules(df.reset_index(drop=True), model, name)
+            _fail(
+                name,
+                spec.name,
+                rows,
+                series.to_numpy(),
+                f"a {spec.kind} (no missing values)",
+                row_name,
+            )
+        _check_column(name, spec, series, row_name)
+    _check_table_rules(df.reset_index(drop=True), model, name, row_name)
 
 
-def _check_table_rules(df: pd.DataFrame, model: type[ArtifactRow], name: str) -> None:
+def _check_table_rules(
+    df: pd.DataFrame, model: type[ArtifactRow], name: str, row_name: RowName
+) -> None:
     if model.primary_key:
         dup = df.duplicated(list(model.primary_key), keep="first").to_numpy()
         if dup.any():
             row = int(np.flatnonzero(dup)[0])
-            key = {k: df[k].iloc[row] for k in model.primary_key}
+            key = {k: _plain(df[k].iloc[row]) for k in model.primary_key}
             raise ContractError(
-                f"{name}: duplicate key {key} at row {row} (columns {list(model.primary_key)} "
-                "must be unique)"
+                f"{name}: duplicate key {key} at {row_name(row)} (columns "
+                f"{list(model.primary_key)} must be unique)"
             )
     for group in model.quaternions:
         q = df[list(group)].to_numpy(dtype=np.float64)
@@ -242,7 +265,7 @@ def _check_table_rules(df: pd.DataFrame, model: type[ArtifactRow], name: str) ->
         if bad.any():
             row = int(np.flatnonzero(bad)[0])
             raise ContractError(
-                f"{name}: columns {list(group)} row {row}: expected a unit quaternion, "
+                f"{name}: columns {list(group)} {row_name(row)}: expected a unit quaternion, "
                 f"got norm {norm[row]:.9f}"
             )
     if model.contiguous is not None:
@@ -260,7 +283,7 @@ def _check_table_rules(df: pd.DataFrame, model: type[ArtifactRow], name: str) ->
             if bad.any():
                 row = int(np.flatnonzero(bad)[0])
                 raise ContractError(
-                    f"{name}: column '{step_col}' row {row}: expected step {expected[row]} "
+                    f"{name}: column '{step_col}' {row_name(row)}: expected step {expected[row]} "
                     f"(steps contiguous from 0 per {group_col}), got {steps[row]}"
                 )
             starts = groups[run_start]
@@ -269,11 +292,11 @@ def _check_table_rules(df: pd.DataFrame, model: type[ArtifactRow], name: str) ->
                 dup_group = pd.Series(starts).loc[pd.Series(starts).duplicated()].iloc[0]
                 row = int(run_start[np.flatnonzero(starts == dup_group)[1]])
                 raise ContractError(
-                    f"{name}: column '{group_col}' row {row}: rows of {dup_group!r} are not "
-                    "contiguous (sort by group then step)"
+                    f"{name}: column '{group_col}' {row_name(row)}: rows of "
+                    f"{_plain(dup_group)!r} are not contiguous (sort by group then step)"
                 )
             if model.sign_continuous:
-                _check_sign_continuity(df, model, name, group_col, new_group)
+                _check_sign_continuity(df, model, name, group_col, new_group, row_name)
 
 
 def _check_sign_continuity(
@@ -282,6 +305,7 @@ def _check_sign_continuity(
     name: str,
     group_col: str,
     new_group: np.ndarray,
+    row_name: RowName,
 ) -> None:
     """new_group: (n,) True where a row starts its group (rows already grouped and in order)."""
     for group in model.quaternions:
@@ -291,9 +315,10 @@ def _check_sign_continuity(
         if bad.any():
             row = int(np.flatnonzero(bad)[0]) + 1
             raise ContractError(
-                f"{name}: columns {list(group)} row {row}: the quaternion flips sign from the "
-                f"previous step of {df[group_col].iloc[row]!r} (q·q_prev = {dot[row - 1]:.6f}; "
-                "expected sign-continuous along each trajectory, q·q_prev >= 0)"
+                f"{name}: columns {list(group)} {row_name(row)}: the quaternion flips sign from "
+                f"the previous step of {_plain(df[group_col].iloc[row])!r} "
+                f"(q·q_prev = {dot[row - 1]:.6f}; expected sign-continuous along each "
+                "trajectory, q·q_prev >= 0)"
             )
 
 

@@ -116,10 +116,66 @@ def test_the_orientation_columns_may_be_left_out(project: DemoSet) -> None:
         "flag.csv", index=False
     )
     with pytest.raises(
-        ValueError, match=r"flag\.csv: column 'has_orientation' row 3: expected false"
+        ValueError, match=r"flag\.csv: column 'has_orientation' line 5: expected false"
     ):
         predict(["models/ridge", "flag.csv", "out.csv"])
     assert not Path("out.csv").exists()
+
+
+def test_blank_quaternion_cells_make_an_object_position_only(project: DemoSet) -> None:
+    """A CSV typed by hand leaves an object's quaternion blank when its orientation is unknown:
+    the same prediction as the identity with `has_orientation` false (before: refused as
+    `expected a finite number, got np.float64(nan)`)."""
+    table = request_table(project)
+    first = np.arange(len(table)) < 3
+    quaternion = ["qx", "qy", "qz", "qw"]
+    identity = table.copy()
+    identity.loc[first, quaternion] = [0.0, 0.0, 0.0, 1.0]
+    identity.loc[first, "has_orientation"] = False
+    identity.to_csv("identity.csv", index=False)
+    blank = table.copy()
+    blank.loc[first, quaternion] = np.nan
+    blank.loc[first, "has_orientation"] = False
+    blank.to_csv("blank.csv", index=False)
+    blank.drop(columns=["has_orientation"]).to_csv("blank_no_flag.csv", index=False)
+    assert ",,,,False" in Path("blank.csv").read_text()
+    got = {}
+    for name in ("identity", "blank", "blank_no_flag"):
+        predict(["models/ridge", f"{name}.csv", f"{name}_out.csv"])
+        got[name] = io.read_user_table(f"{name}_out.csv", TrajectoryRow)
+    pd.testing.assert_frame_equal(got["blank"], got["identity"])
+    pd.testing.assert_frame_equal(got["blank_no_flag"], got["identity"])
+    marked = blank.assign(has_orientation=True)
+    marked.to_csv("marked.csv", index=False)
+    with pytest.raises(
+        ValueError,
+        match=r"marked\.csv: column 'has_orientation' line 2: expected false \(its quaternion "
+        r"columns \['qx', 'qy', 'qz', 'qw'\] are blank\), got true",
+    ):
+        predict(["models/ridge", "marked.csv", "out.csv"])
+    partly = table.copy()
+    partly.loc[3, "qw"] = np.nan
+    partly.to_csv("partly.csv", index=False)
+    with pytest.raises(ValueError, match=r"partly\.csv: line 5: columns \['qw'\] blank"):
+        predict(["models/ridge", "partly.csv", "out.csv"])
+    no_x = table.copy()
+    no_x.loc[2, "x"] = np.nan
+    no_x.to_csv("no_x.csv", index=False)
+    with pytest.raises(
+        ContractError,
+        match=r"no_x\.csv: column 'x' line 4: expected a finite number, got nan \(1 bad row\)",
+    ):
+        predict(["models/ridge", "no_x.csv", "out.csv"])
+    assert not Path("out.csv").exists()
+
+
+def test_a_csvs_rows_are_named_by_their_line_and_a_parquets_by_position(tmp_path: Path) -> None:
+    csv = tmp_path / "t.csv"
+    csv.write_text("a,b\n1,2\n\n   \n3,4\n")  # pandas skips the blank lines
+    assert [io.user_table_rows(csv, 2)(r) for r in (0, 1)] == ["line 2", "line 5"]
+    # a quoted cell spanning lines: the count disagrees, so positions, not guessed lines
+    assert io.user_table_rows(csv, 3)(2) == "row 2"
+    assert io.user_table_rows(tmp_path / "t.parquet", 2)(1) == "row 1"
 
 
 def test_a_type_recorded_position_only_stays_so(
@@ -154,7 +210,7 @@ def test_a_type_recorded_position_only_stays_so(
     first = int(np.argmax(is_plate))
     with pytest.raises(
         ValueError,
-        match=rf"all_true\.csv: column 'has_orientation' row {first}: expected false for "
+        match=rf"all_true\.csv: column 'has_orientation' line {first + 2}: expected false for "
         r"object type 'plate', which every training demo has position-only",
     ):
         predict(["models/tpgmm", "all_true.csv", "out.csv"])
@@ -216,12 +272,12 @@ def test_bad_requests_name_the_file_row_and_column_and_write_nothing(project: De
         "bad_q.csv": (
             table.assign(qx=0.0, qy=0.0, qz=0.0, qw=np.where(np.arange(len(table)) == 2, 0.99, 1)),
             ValueError,
-            r"bad_q\.csv: columns \['qx', 'qy', 'qz', 'qw'\] row 2: expected a unit quaternion",
+            r"bad_q\.csv: columns \['qx', 'qy', 'qz', 'qw'\] line 4: expected a unit quaternion",
         ),
         "two_tasks.csv": (
             table.assign(task=np.where(np.arange(len(table)) == 0, "other", table["task"])),
             ValueError,
-            rf"two_tasks\.csv: scene '{table['demo_id'].iloc[0]}' \(rows \[0, .*'task'",
+            rf"two_tasks\.csv: scene '{table['demo_id'].iloc[0]}' \(line 2, line 3\) .*'task'",
         ),
         "new_task.csv": (
             table.assign(task="juggle"),

@@ -27,9 +27,11 @@ from schemas.contract import (
     METADATA_KEY,
     ArtifactRow,
     ContractError,
+    RowName,
     arrow_schema,
     coerce_frame,
     column_specs,
+    row_position,
     validate_frame,
 )
 
@@ -167,12 +169,32 @@ def user_table_columns(path: PathLike, model: type[ArtifactRow]) -> list[str]:
     return list(pq.read_schema(p).names)
 
 
+def user_table_rows(path: PathLike, n_rows: int) -> RowName:
+    """How errors name the rows of a user's table of `n_rows` rows: a CSV's by their line in
+    the file (the header is line 1; blank lines, which pandas skips, are counted), a Parquet
+    table's by position (row 0 the first)."""
+    p = Path(path)
+    if p.suffix != ".csv":
+        return row_position
+    with open_text(p) as handle:
+        filled = [n for n, line in enumerate(handle.read().splitlines(), start=1) if line.strip()]
+    lines = filled[1:]
+    if len(lines) != n_rows:  # a quoted cell spanning lines: positions, not guessed lines
+        return row_position
+    return lambda row: f"line {lines[row]}"
+
+
 def read_user_table(
-    path: PathLike, model: type[ArtifactRow], defaults: Mapping[str, Any] | None = None
+    path: PathLike,
+    model: type[ArtifactRow],
+    defaults: Mapping[str, Any] | None = None,
+    prepare: Callable[[pd.DataFrame, RowName], pd.DataFrame] | None = None,
 ) -> pd.DataFrame:
     """A table a user wrote (CSV, or Parquet without this project's schema metadata), checked
-    against `model`'s columns and rules; errors name the file, the column and the row (0: the
-    first data row). defaults: {column: value} for the columns the table may leave out."""
+    against `model`'s columns and rules; errors name the file, the column and the row (a CSV's
+    line, `user_table_rows`). defaults: {column: value} for the columns the table may leave
+    out. prepare: applied to the table as read (defaults filled) before it is checked, with
+    the row namer, e.g. to fill cells that the rules of `model` would refuse as blank."""
     p = Path(path)
     kinds = {s.name: s.kind for s in column_specs(model)}
     if _user_table_suffix(p, model) == ".csv":
@@ -188,7 +210,10 @@ def read_user_table(
             df[col] = df[col].astype(object)
         elif kind == "float" and pd.api.types.is_integer_dtype(df[col]):
             df[col] = df[col].astype(np.float64)  # a CSV's "0" is a float column's 0.0
-    validate_frame(df, model, str(p))
+    row_name = user_table_rows(p, len(df))
+    if prepare is not None:
+        df = prepare(df, row_name)
+    validate_frame(df, model, str(p), row_name)
     return df
 
 

@@ -25,7 +25,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from schemas.contract import QUAT_COLUMNS, UNIT_QUAT_TOL, validate_frame
+from schemas.contract import (
+    QUAT_COLUMNS,
+    UNIT_QUAT_TOL,
+    RowName,
+    row_position,
+    validate_frame,
+)
 from schemas.demos import IndexRow, SceneRow, TrajectoryRow
 from schemas.params.base import PathsParams
 from schemas.requests import QUAT_TOLERANCE, SceneRequestRow
@@ -41,22 +47,27 @@ QUAT = list(QUAT_COLUMNS)
 IDENTITY = (0.0, 0.0, 0.0, 1.0)
 
 
-def request_demos(objects: pd.DataFrame, steps: Mapping[str, int], source: str) -> DemoSet:
+def request_demos(
+    objects: pd.DataFrame,
+    steps: Mapping[str, int],
+    source: str,
+    row_name: RowName = row_position,
+) -> DemoSet:
     """The request DemoSet (world units, no trajectories) of a SceneRequestRow table.
 
     objects: one row per object; every scene's rows must name one task. steps: task ->
-    trajectory length in steps, for every task requested. source: the table's file, for
-    errors."""
+    trajectory length in steps, for every task requested. source, row_name: the table's file
+    and how to name its rows, for errors."""
     n_tasks = objects.groupby("demo_id", sort=False)["task"].nunique()
     mixed = [str(demo) for demo, n in n_tasks.items() if n > 1]
     if mixed:
         rows = np.flatnonzero((objects["demo_id"] == mixed[0]).to_numpy())
         names = sorted(set(objects["task"].iloc[rows]))
         raise ValueError(
-            f"{source}: scene {mixed[0]!r} (rows {rows.tolist()}) names tasks {names} in "
-            "column 'task' (expected one task per scene)"
+            f"{source}: scene {mixed[0]!r} ({', '.join(row_name(int(r)) for r in rows)}) names "
+            f"tasks {names} in column 'task' (expected one task per scene)"
         )
-    objects = unit_quaternions(objects, source)
+    objects = unit_quaternions(objects, source, row_name)
     task_of = dict(zip(objects["demo_id"].astype(str), objects["task"].astype(str), strict=True))
     unknown = sorted(set(task_of.values()) - set(steps))
     if unknown:
@@ -79,7 +90,7 @@ def request_demos(objects: pd.DataFrame, steps: Mapping[str, int], source: str) 
     scenes = objects.drop(columns=SCENE_ONLY).assign(fit_rms_mm=0.0, n_markers=0, n_frames=0)
     scenes = scenes.reset_index(drop=True)
     validate_frame(index, IndexRow, f"{source} (as a demo index)")
-    validate_frame(scenes, SceneRow, f"{source} (as scenes)")
+    validate_frame(scenes, SceneRow, f"{source} (as scenes)", row_name)
     return DemoSet(index, scenes, None)
 
 
@@ -88,7 +99,8 @@ def read_request(path: Path, position_only: Collection[str] = frozenset()) -> pd
     `qx, qy, qz, qw` every object is position-only (the identity, `has_orientation` false);
     without `has_orientation` an object has an orientation where the quaternion columns are
     given, unless its type is in `position_only` (the types the training data has only
-    without one), which a table may not mark true either: the model never learned it."""
+    without one), which a table may not mark true either: the model never learned it. An
+    object whose four quaternion cells are blank is position-only too."""
     columns = io.user_table_columns(path, SceneRequestRow)
     given = [c for c in QUAT if c in columns]
     if given and len(given) < len(QUAT):
@@ -99,27 +111,72 @@ def read_request(path: Path, position_only: Collection[str] = frozenset()) -> pd
     defaults: dict[str, float | bool] = {"has_orientation": bool(given)}
     if not given:
         defaults.update(zip(QUAT, IDENTITY, strict=True))
-    objects = io.read_user_table(path, SceneRequestRow, defaults)
+
+    def blank_quaternions(table: pd.DataFrame, row_name: RowName) -> pd.DataFrame:
+        return position_only_where_blank(table, "has_orientation" in columns, str(path), row_name)
+
+    objects = io.read_user_table(path, SceneRequestRow, defaults, blank_quaternions)
+    row_name = io.user_table_rows(path, len(objects))
     untrained = objects["object_type"].isin(list(position_only)).to_numpy()
     if "has_orientation" not in columns:
         objects = objects.assign(has_orientation=objects["has_orientation"] & ~untrained)
     oriented = objects["has_orientation"].to_numpy(bool)
     if not given and oriented.any():
         raise ValueError(
-            f"{path}: column 'has_orientation' row {int(np.argmax(oriented))}: expected false "
-            f"(the table has no quaternion columns {QUAT}), got true"
+            f"{path}: column 'has_orientation' {row_name(int(np.argmax(oriented)))}: expected "
+            f"false (the table has no quaternion columns {QUAT}), got true"
         )
     if (oriented & untrained).any():
         row = int(np.argmax(oriented & untrained))
         raise ValueError(
-            f"{path}: column 'has_orientation' row {row}: expected false for object type "
+            f"{path}: column 'has_orientation' {row_name(row)}: expected false for object type "
             f"{objects['object_type'].iloc[row]!r}, which every training demo has position-only "
             "(the model never learned its orientation), got true"
         )
     return objects
 
 
-def unit_quaternions(objects: pd.DataFrame, source: str) -> pd.DataFrame:
+def position_only_where_blank(
+    table: pd.DataFrame, flag_given: bool, source: str, row_name: RowName
+) -> pd.DataFrame:
+    """`table` (as read, before its checks) with each row whose four quaternion cells are blank
+    made position-only: the identity, and `has_orientation` false where the table leaves that
+    column out (flag_given false). A row with some of the four blank, or one marked true with
+    all four blank, is an error naming its row."""
+    if not all(c in table.columns and pd.api.types.is_numeric_dtype(table[c]) for c in QUAT):
+        return table  # a text cell: the table's checks name it
+    blank = table[QUAT].isna().to_numpy()
+    partly = np.flatnonzero(blank.any(axis=1) & ~blank.all(axis=1))
+    if len(partly):
+        row = int(partly[0])
+        empty = [c for c, b in zip(QUAT, blank[row], strict=True) if b]
+        raise ValueError(
+            f"{source}: {row_name(row)}: columns {empty} blank and the other quaternion "
+            f"columns given (expected all of {QUAT}, or all four blank for an object without "
+            "orientation)"
+        )
+    none = np.asarray(blank.all(axis=1))
+    if not none.any():
+        return table
+    if flag_given:
+        marked = np.flatnonzero(none & (table["has_orientation"].to_numpy() == True))  # noqa: E712
+        if len(marked):
+            raise ValueError(
+                f"{source}: column 'has_orientation' {row_name(int(marked[0]))}: expected false "
+                f"(its quaternion columns {QUAT} are blank), got true"
+            )
+    else:
+        table = table.assign(
+            has_orientation=table["has_orientation"].where(pd.Series(~none, table.index), False)
+        )
+    quaternions = table[QUAT].to_numpy(np.float64, copy=True)
+    quaternions[none] = IDENTITY
+    return table.assign(**dict(zip(QUAT, quaternions.T, strict=True)))
+
+
+def unit_quaternions(
+    objects: pd.DataFrame, source: str, row_name: RowName = row_position
+) -> pd.DataFrame:
     """`objects` with its rounded quaternions normalised; one farther than QUAT_TOLERANCE
     from unit norm is an error naming its row (a typo, not rounding). An object without an
     orientation gets the identity, whatever its columns hold (schemas.demos)."""
@@ -129,7 +186,7 @@ def unit_quaternions(objects: pd.DataFrame, source: str) -> pd.DataFrame:
     bad = np.flatnonzero(~(np.abs(norm - 1.0) <= QUAT_TOLERANCE))
     if len(bad):
         raise ValueError(
-            f"{source}: columns {QUAT} row {int(bad[0])}: expected a unit quaternion "
+            f"{source}: columns {QUAT} {row_name(int(bad[0]))}: expected a unit quaternion "
             f"(norm within {QUAT_TOLERANCE} of 1), got norm {norm[bad[0]]:.6g}"
         )
     # only those off the artifacts' tolerance: a unit quaternion keeps its bits
@@ -236,7 +293,9 @@ def main(argv: list[str]) -> None:
 
     tasks = [str(task) for task in objects["task"].unique()]
     steps = requested_lengths(tasks, args.steps, lengths)
-    request = request_demos(objects, steps, str(args.scenes))
+    request = request_demos(
+        objects, steps, str(args.scenes), io.user_table_rows(args.scenes, len(objects))
+    )
     predicted = model.predict(request)
     io.write_user_table(predicted, TrajectoryRow, args.out)
     print(f"predict: {len(request)} scene(s) with {args.model_dir} -> {args.out}")
