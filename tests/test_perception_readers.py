@@ -333,6 +333,25 @@ def test_dlc_quirks_normalise_to_missing(tmp_path: Path) -> None:
     }
 
 
+def test_a_dlc_csv_with_nan_written_out_reads_as_with_empty_cells(tmp_path: Path) -> None:
+    """A whole file re-saved with NaN as text reads as the file with empty cells, on the fast
+    path ('NaN') and on the text path ('Nan', a spelling the fast path does not list). Every
+    column then parses as float, where pandas returns a read-only array: the text path failed
+    on writing the missing values in."""
+    rows = ["0,,,1.0,300.5,400.5,0.9", "1,100.5,200.5,0.9,,,0.2", "2,,,,300.5,400.5,0.9"]
+    head = _dlc_text().splitlines()[:4]
+    empty = tmp_path / "empty.csv"
+    empty.write_text("\n".join(head + rows) + "\n")
+    expected = read_dlc_csv(empty, pcutoff=0.6)
+    assert expected.normalised["nan_xy"] == 3
+    for spelling in ("NaN", "Nan"):
+        path = tmp_path / f"{spelling}.csv"
+        spelled = [",".join(c or spelling for c in r.split(",")) for r in rows]
+        path.write_text("\n".join(head + spelled) + "\n")
+        assert f"{spelling},{spelling},1.0" in path.read_text()
+        _same_reading(read_dlc_csv(path, pcutoff=0.6), expected)
+
+
 def test_dlc_pair_rules(tmp_path: Path) -> None:
     a, b, c = tmp_path / "a.csv", tmp_path / "b.csv", tmp_path / "c.csv"
     a.write_text(_dlc_text(6))

@@ -268,6 +268,12 @@ def read_dlc_csv(
     return DlcTable(name, frames, keys, xy, lik, counts)
 
 
+# a missing value written as text (numpy 'nan', MATLAB 'NaN', C '-nan'), in any case
+NAN_TEXT = ("nan", "-nan", "+nan")
+# the spellings the fast path reads as missing; any other case takes the text path
+_NAN_FAST = [v for t in NAN_TEXT for v in (t, t.upper(), t.replace("nan", "NaN"))]
+
+
 def _read_body(
     name: str, path: str | Path, n_head: int, width: int
 ) -> tuple[np.ndarray, FloatArray]:
@@ -289,7 +295,7 @@ def _read_body(
             path,
             header=None,
             skiprows=n_head,
-            na_values=[""],
+            na_values=["", *_NAN_FAST],
             keep_default_na=False,
             dtype={0: str, **{c: np.float64 for c in range(1, width)}},
             engine="c",
@@ -316,11 +322,12 @@ def _read_body(
     frames = index_cells.astype(np.int64)
     _check_increasing(name, n_head, frames)
     values = raw.iloc[:, 1:]
-    numeric = values.apply(pd.to_numeric, errors="coerce").to_numpy(dtype=np.float64)
-    # missing: an empty cell (as DLC writes it) or NaN in any spelling a script re-saving the
-    # file writes (numpy 'nan', MATLAB 'NaN', C's '-nan'); anything else unparsed is refused
+    # a copy: with every column float, pandas hands back a read-only view of its block
+    numeric = values.apply(pd.to_numeric, errors="coerce").to_numpy(dtype=np.float64, copy=True)
+    # missing: an empty cell (as DLC writes it) or NaN as text (a script re-saving the file);
+    # anything else unparsed is refused
     spelled = np.char.lower(np.char.strip(values.to_numpy(dtype=str)))
-    missing = np.isin(spelled, ["", "nan", "-nan", "+nan"])
+    missing = np.isin(spelled, ["", *NAN_TEXT])
     bad = np.isnan(numeric) & ~missing
     if bad.any():
         r, c = np.argwhere(bad)[0]
