@@ -174,10 +174,20 @@ def test_counts_below_one_are_refused_with_the_flag_named(flag: str, value: str)
     assert f"{flag}: expected an integer >= 1, got 0" in done.stderr
 
 
-def test_warped_copies_keep_their_path_ends_and_order_and_the_recorded_demos_stay() -> None:
+def test_warped_copies_keep_their_path_ends_and_order_and_the_recorded_demos_stay(
+    tmp_path: Path,
+) -> None:
     demos = aligned_demos(np.random.default_rng(5), {"a": 6})
     out = augment_demos(demos, AugmentParams(copies=2), "y", np.random.default_rng(0))
     warped = _val_sweep().warped(out, 3.0, np.random.default_rng(1))
+    # read back from Parquet, the poses come as a read-only view (pandas' copy-on-write), which
+    # warped wrote into before it copied them
+    out.write(tmp_path)
+    read_back = _val_sweep().warped(DemoSet.read(tmp_path), 3.0, np.random.default_rng(1))
+    assert read_back.trajectories is not None and warped.trajectories is not None
+    np.testing.assert_array_equal(
+        read_back.trajectories[["x", "y", "z"]], warped.trajectories[["x", "y", "z"]]
+    )
     assert out.trajectories is not None and warped.trajectories is not None
     before = out.trajectories.set_index(["demo_id", "step"]).sort_index()
     after = warped.trajectories.set_index(["demo_id", "step"]).sort_index()

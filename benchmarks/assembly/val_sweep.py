@@ -204,7 +204,8 @@ def warped(demos: DemoSet, max_steps: float, rng: np.random.Generator) -> DemoSe
     copies = demos.index["demo_id"][demos.index["source"] == "augment"].astype(str).to_numpy()
     table = demos.trajectories.sort_values(["demo_id", "step"], kind="stable")
     ids = table["demo_id"].astype(str).to_numpy()
-    poses = table[XYZ + QUAT].to_numpy(np.float64)
+    # a copy: pandas may hand back a read-only view of its float block, written below
+    poses = table[XYZ + QUAT].to_numpy(np.float64, copy=True)
     starts = {d: i for i, d in reversed(list(enumerate(ids)))}
     counts = pd.Series(ids).value_counts()
     k = np.arange(1, 4)
