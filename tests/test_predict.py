@@ -169,6 +169,17 @@ def test_blank_quaternion_cells_make_an_object_position_only(project: DemoSet) -
     assert not Path("out.csv").exists()
 
 
+def test_upper_case_suffixes_are_tables_too(project: DemoSet) -> None:
+    """`.CSV` / `.PARQUET` (as Windows tools write them) read and write as their formats."""
+    request_table(project).to_csv("REQUEST.CSV", index=False)
+    predict(["models/ridge", "REQUEST.CSV", "OUT.CSV"])
+    predict(["models/ridge", "REQUEST.CSV", "out.PARQUET"])
+    from_csv = io.read_user_table("OUT.CSV", TrajectoryRow)
+    assert Path("OUT.CSV").read_text().startswith("demo_id,step,t,")
+    pd.testing.assert_frame_equal(from_csv, io.read_table("out.PARQUET", TrajectoryRow))
+    assert io.user_table_rows("OUT.CSV", len(from_csv))(0) == "line 2"
+
+
 def test_a_csvs_rows_are_named_by_their_line_and_a_parquets_by_position(tmp_path: Path) -> None:
     csv = tmp_path / "t.csv"
     csv.write_text("a,b\n1,2\n\n   \n3,4\n")  # pandas skips the blank lines
@@ -296,6 +307,9 @@ def test_bad_requests_name_the_file_row_and_column_and_write_nothing(project: De
     table.to_csv("request.csv", index=False)
     with pytest.raises(ValueError, match=r"out\.json: expected a \.csv or \.parquet output"):
         predict(["models/ridge", "request.csv", "out.json"])
+    with pytest.raises(ValueError, match=r"request\.csv: the output is the scenes table itself"):
+        predict(["models/ridge", "request.csv", "./request.csv"])
+    assert io.read_user_table("request.csv", SceneRequestRow).shape[0] == len(table)
     with pytest.raises(
         FileNotFoundError, match=r"absent\.csv: not found \(expected a SceneRequestRow"
     ):

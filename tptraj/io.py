@@ -152,13 +152,20 @@ def read_table(path: PathLike, model: type[ArtifactRow]) -> pd.DataFrame:
     return df
 
 
+def _table_format(p: Path) -> str:
+    """'.csv' or '.parquet' by a user table's suffix, in any case (Windows writes `.CSV`), or
+    '' for another suffix."""
+    suffix = p.suffix.lower()
+    return suffix if suffix in (".csv", ".parquet") else ""
+
+
 def _user_table_suffix(p: Path, model: type[ArtifactRow]) -> str:
-    """The suffix of an existing user table, .csv or .parquet; errors name the file."""
+    """The format of an existing user table, .csv or .parquet; errors name the file."""
     if not p.is_file():
         raise FileNotFoundError(f"{p}: not found (expected a {model.__name__} table)")
-    if p.suffix not in (".csv", ".parquet"):
+    if not _table_format(p):
         raise ValueError(f"{p}: expected a .csv or .parquet table, got suffix {p.suffix!r}")
-    return p.suffix
+    return _table_format(p)
 
 
 def user_table_columns(path: PathLike, model: type[ArtifactRow]) -> list[str]:
@@ -174,7 +181,7 @@ def user_table_rows(path: PathLike, n_rows: int) -> RowName:
     the file (the header is line 1; blank lines, which pandas skips, are counted), a Parquet
     table's by position (row 0 the first)."""
     p = Path(path)
-    if p.suffix != ".csv":
+    if _table_format(p) != ".csv":
         return row_position
     with open_text(p) as handle:
         filled = [n for n, line in enumerate(handle.read().splitlines(), start=1) if line.strip()]
@@ -220,10 +227,10 @@ def read_user_table(
 def write_user_table(df: pd.DataFrame, model: type[ArtifactRow], path: PathLike) -> None:
     """Validate `df` against `model` and write it atomically as CSV or Parquet (by suffix)."""
     p = Path(path)
-    if p.suffix == ".parquet":
+    if _table_format(p) == ".parquet":
         write_table(df, model, p)
         return
-    if p.suffix != ".csv":
+    if _table_format(p) != ".csv":
         raise ValueError(f"{p}: expected a .csv or .parquet output, got suffix {p.suffix!r}")
     validate_frame(df, model, str(p))
     with atomic_open(p, newline="") as handle:

@@ -275,6 +275,11 @@ def main(argv: list[str]) -> None:
         help="trajectory length in steps, of every task (N) or of one (TASK=N, repeatable)",
     )
     args = parser.parse_args(argv)
+    if args.out.resolve() == args.scenes.resolve():
+        raise ValueError(
+            f"{args.out}: the output is the scenes table itself (expected another file: "
+            "writing it would replace the request)"
+        )
 
     model = load_model(args.model_dir)
     training: tuple[DemoSet, Path] | None = None
