@@ -147,7 +147,7 @@ def _fail(
     rows: np.ndarray,
     values: Any,
     expected: str,
-    row_name: RowName = row_position,
+    row_name: RowName,
 ) -> None:
     first = int(rows[0])
     raise ContractError(
@@ -156,9 +156,7 @@ def _fail(
     )
 
 
-def _check_column(
-    artifact: str, spec: ColumnSpec, series: pd.Series, row_name: RowName = row_position
-) -> None:
+def _check_column(artifact: str, spec: ColumnSpec, series: pd.Series, row_name: RowName) -> None:
     values = series.to_numpy()
 
     def fail(rows: np.ndarray, expected: str) -> None:

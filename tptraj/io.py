@@ -163,9 +163,10 @@ def _user_table_suffix(p: Path, model: type[ArtifactRow]) -> str:
     """The format of an existing user table, .csv or .parquet; errors name the file."""
     if not p.is_file():
         raise FileNotFoundError(f"{p}: not found (expected a {model.__name__} table)")
-    if not _table_format(p):
+    table_format = _table_format(p)
+    if not table_format:
         raise ValueError(f"{p}: expected a .csv or .parquet table, got suffix {p.suffix!r}")
-    return _table_format(p)
+    return table_format
 
 
 def user_table_columns(path: PathLike, model: type[ArtifactRow]) -> list[str]:

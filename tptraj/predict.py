@@ -94,13 +94,16 @@ def request_demos(
     return DemoSet(index, scenes, None)
 
 
-def read_request(path: Path, position_only: Collection[str] = frozenset()) -> pd.DataFrame:
-    """The SceneRequestRow table at `path`. The orientation columns may be left out: without
-    `qx, qy, qz, qw` every object is position-only (the identity, `has_orientation` false);
-    without `has_orientation` an object has an orientation where the quaternion columns are
-    given, unless its type is in `position_only` (the types the training data has only
-    without one), which a table may not mark true either: the model never learned it. An
-    object whose four quaternion cells are blank is position-only too."""
+def read_request(
+    path: Path, position_only: Collection[str] = frozenset()
+) -> tuple[pd.DataFrame, RowName]:
+    """The SceneRequestRow table at `path`, and how errors name its rows. The orientation
+    columns may be left out: without `qx, qy, qz, qw` every object is position-only (the
+    identity, `has_orientation` false); without `has_orientation` an object has an orientation
+    where the quaternion columns are given, unless its type is in `position_only` (the types
+    the training data has only without one), which a table may not mark true either: the
+    model never learned it. An object whose four quaternion cells are blank is position-only
+    too."""
     columns = io.user_table_columns(path, SceneRequestRow)
     given = [c for c in QUAT if c in columns]
     if given and len(given) < len(QUAT):
@@ -133,7 +136,7 @@ def read_request(path: Path, position_only: Collection[str] = frozenset()) -> pd
             f"{objects['object_type'].iloc[row]!r}, which every training demo has position-only "
             "(the model never learned its orientation), got true"
         )
-    return objects
+    return objects, row_name
 
 
 def position_only_where_blank(
@@ -288,7 +291,9 @@ def main(argv: list[str]) -> None:
         training = training_data_of_project()
     except FileNotFoundError as err:  # needed only for the lengths --steps does not give
         missing = err
-    objects = read_request(args.scenes, position_only_types(training[0]) if training else set())
+    objects, row_name = read_request(
+        args.scenes, position_only_types(training[0]) if training else set()
+    )
 
     def lengths() -> dict[str, int]:
         if training is None:
@@ -298,9 +303,7 @@ def main(argv: list[str]) -> None:
 
     tasks = [str(task) for task in objects["task"].unique()]
     steps = requested_lengths(tasks, args.steps, lengths)
-    request = request_demos(
-        objects, steps, str(args.scenes), io.user_table_rows(args.scenes, len(objects))
-    )
+    request = request_demos(objects, steps, str(args.scenes), row_name)
     predicted = model.predict(request)
     io.write_user_table(predicted, TrajectoryRow, args.out)
     print(f"predict: {len(request)} scene(s) with {args.model_dir} -> {args.out}")

@@ -121,8 +121,8 @@ def read_calibration(path: str | Path) -> StereoCalibration:
         )
     rectified = doc["rectified"]
     # OpenCV's FileStorage has no boolean: it writes a bool (`fs.write("rectified", False)`, or
-    # C++'s `fs << "rectified" << false`) as the integer 0 or 1
-    if not isinstance(rectified, bool) and not (isinstance(rectified, int) and rectified in (0, 1)):
+    # C++'s `fs << "rectified" << false`) as the integer 0 or 1 (and a JSON bool is an int)
+    if not (isinstance(rectified, int) and rectified in (0, 1)):
         raise CalibrationError(
             f"{p}: field 'rectified': expected true/false (or 1/0, as OpenCV's FileStorage "
             f"writes a bool), got {rectified!r}"
