@@ -219,6 +219,10 @@ def test_reader_accepts_csv_and_parquet_alike(tmp_path, rng):
     b = read_pose_level(pq_dir, ImportPosesParams())
     pd.testing.assert_frame_equal(a.trajectories, b.trajectories)
     pd.testing.assert_frame_equal(a.scenes, b.scenes)
+    scenes.to_csv(csv_dir / "scenes.csv", index=False, sep=";", decimal=",")
+    with pytest.raises(ValueError, match=r"scenes\.csv: line 1: .* by ';', expected ','"):
+        read_pose_level(csv_dir, ImportPosesParams())
+    scenes.to_csv(csv_dir / "scenes.csv", index=False)
     (csv_dir / "demos.parquet").write_bytes((pq_dir / "demos.parquet").read_bytes())
     with pytest.raises(DatasetFormatError, match=r"both demos\.parquet and demos\.csv"):
         read_pose_level(csv_dir, ImportPosesParams())

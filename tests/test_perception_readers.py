@@ -1021,3 +1021,32 @@ def test_real_files_with_a_byte_order_mark_read_as_without(tmp_path: Path) -> No
         )
     log = next(REAL.glob("*.txt"))
     _same_reading(read_labview_txt(log, "8700449"), read_tracker(_with_bom(log, tmp_path), "1"))
+
+
+def _as_european_spreadsheet(text: str, separator: str = ";") -> str:
+    """`text` as a spreadsheet set to German saves it as CSV: decimal commas, ';' between."""
+    return text.replace(",", "\0").replace(".", ",").replace("\0", separator)
+
+
+@pytest.mark.parametrize("separator, label", [(";", "';'"), ("\t", "tabs")])
+def test_a_csv_separated_otherwise_than_by_commas_is_refused_naming_the_separator(
+    tmp_path: Path, separator: str, label: str
+) -> None:
+    """Before, a DLC CSV saved so was refused with its whole header rows printed as one
+    unrecognised cell each, demos.csv with its header, and an NDI export with 'expected Tools,
+    got Tools;Port…': none named the separator."""
+    rec = _recording()
+    files = {
+        "left.csv": (_dlc_text(), lambda p: read_dlc_csv(p, pcutoff=0.6)),
+        "track.csv": (writers.ndi_track_csv(rec), lambda p: read_tracker(p, "gripper")),
+        "capi.csv": (writers.ndi_capi_csv(rec), lambda p: read_tracker(p, "gripper")),
+        "demos.csv": ("demo_id,task,individuals,notes\nd1,pour,cup1=cup,x\n", read_demos_csv),
+    }
+    for name, (text, read) in files.items():
+        path = tmp_path / name
+        path.write_text(text)
+        read(path)  # as written, the file reads
+        path.write_text(_as_european_spreadsheet(text, separator))
+        expected = f"{path}: row 1: the values are separated by {label}, expected ','"
+        with pytest.raises(ValueError, match=re.escape(expected)):
+            read(path)

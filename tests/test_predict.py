@@ -18,6 +18,7 @@ from tptraj import io
 from tptraj.data import POSE, DemoSet
 from tptraj.models.protocol import load_model
 from tptraj.predict import main as predict
+from tptraj.predict import run
 
 COLUMNS = ["demo_id", "task", "individual", "object_type", "x", "y", "z"]
 COLUMNS += ["qx", "qy", "qz", "qw", "has_orientation"]
@@ -301,6 +302,11 @@ def test_bad_requests_name_the_file_row_and_column_and_write_nothing(project: De
         with pytest.raises(error, match=message):
             predict(["models/ridge", name, f"out_{name}"])
         assert not Path(f"out_{name}").exists(), name
+    # a spreadsheet set to German saves "CSV" so; before, 'unknown column demo_id;task;…'
+    table.to_csv("semicolons.csv", index=False, sep=";", decimal=",")
+    with pytest.raises(ValueError, match=r"semicolons\.csv: line 1: .* by ';', expected ','"):
+        predict(["models/ridge", "semicolons.csv", "out.csv"])
+    assert not Path("out.csv").exists()
     table.to_csv("request.txt", index=False)
     with pytest.raises(ValueError, match=r"request\.txt: expected a \.csv or \.parquet table"):
         predict(["models/ridge", "request.txt", "out.csv"])
@@ -314,8 +320,13 @@ def test_bad_requests_name_the_file_row_and_column_and_write_nothing(project: De
         FileNotFoundError, match=r"absent\.csv: not found \(expected a SceneRequestRow"
     ):
         predict(["models/ridge", "absent.csv", "out.csv"])
-    with pytest.raises(FileNotFoundError, match=r"models/nothing/config\.json"):
-        predict(["models/nothing", "request.csv", "out.csv"])
+    # a mistyped key, or the models folder itself: the trained models are listed
+    trained = r"not a trained model \(no config\.json; the trained models {}: "
+    trained += r"models/ridge, models/tpgmm\)"
+    with pytest.raises(FileNotFoundError, match=r"models/tp_gmm: " + trained.format("beside it")):
+        predict(["models/tp_gmm", "request.csv", "out.csv"])
+    with pytest.raises(FileNotFoundError, match=r"models: " + trained.format("inside it")):
+        predict(["models", "request.csv", "out.csv"])
     Path("params.yaml").unlink()
     with pytest.raises(FileNotFoundError, match=r"params\.yaml.*pass --steps N"):
         predict(["models/ridge", "request.csv", "out.csv"])
@@ -332,3 +343,18 @@ def test_a_users_csv_keeps_names_as_text_and_reads_whole_numbers_as_floats(
     table = io.read_user_table(path, SceneRequestRow)
     assert table["demo_id"].iloc[0] == "001" and table["x"].dtype == np.float64
     assert bool(table["has_orientation"].iloc[0]) is True
+
+
+def test_the_command_reports_a_refused_request_in_one_line(
+    project: DemoSet, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """As argparse reports a usage error: exit status 1 and the message, not a traceback."""
+    request_table(project).to_csv("request.csv", index=False)
+    assert run(["models/ridge", "request.csv", "out.csv"]) == 0
+    assert run(["models/tp_gmm", "request.csv", "again.csv"]) == 1
+    err = capsys.readouterr().err
+    assert err == (
+        "python -m tptraj.predict: error: models/tp_gmm: not a trained model (no config.json; "
+        "the trained models beside it: models/ridge, models/tpgmm)\n"
+    )
+    assert not Path("again.csv").exists()

@@ -24,7 +24,7 @@ import pandas as pd
 
 from schemas.params.importer import AssemblyImportParams, ImportPosesParams
 from tptraj.geometry import quat_continuous
-from tptraj.io import read_json
+from tptraj.io import read_csv, read_json
 
 QUAT = ["qx", "qy", "qz", "qw"]
 XYZ = ["x", "y", "z"]
@@ -645,7 +645,7 @@ def _read_any(folder: Path, stem: str, required: bool) -> tuple[pd.DataFrame | N
         df = pd.read_parquet(path)
     else:
         text = {c: str for c in ("demo_id", "individual", "object_type", "task", "split")}
-        df = pd.read_csv(path, dtype=text, keep_default_na=False, na_values=[""])
+        df = read_csv(path, dtype=text, keep_default_na=False, na_values=[""])
     for col in df.columns:
         if df[col].dtype != object and pd.api.types.is_string_dtype(df[col].dtype):
             df[col] = df[col].astype(object)

@@ -48,6 +48,35 @@ def open_text(path: PathLike) -> IO[str]:
     return open(path, encoding="utf-8-sig", newline="")
 
 
+# what else a "CSV" may be separated by, and how a message names it
+_OTHER_SEPARATORS = ((";", "';'"), ("\t", "tabs"))
+
+
+def separator_problem(first_line: str) -> str:
+    """Why a CSV whose first line is split by ';' or tabs rather than ',' cannot be read, or
+    '' when it is ','-separated. A spreadsheet set to a language whose decimal point is a comma
+    (German, French, ...) saves "CSV" with ';' between values; read as ',', its header is one
+    column and its numbers split at their decimal commas, so no later check names the cause."""
+    for separator, label in _OTHER_SEPARATORS:
+        if first_line.count(separator) > first_line.count(","):
+            return (
+                f"the values are separated by {label}, expected ',' (a spreadsheet set to a "
+                "language with decimal commas saves CSV so: export it with ',' between values "
+                "and '.' as the decimal point)"
+            )
+    return ""
+
+
+def read_csv(path: PathLike, **kwargs: Any) -> pd.DataFrame:
+    """`pandas.read_csv` of a user's CSV, refused with its file and line 1 when the file is
+    separated by something else than ',' (`separator_problem`)."""
+    with open_text(path) as handle:
+        problem = separator_problem(handle.readline())
+    if problem:
+        raise ValueError(f"{path}: line 1: {problem}")
+    return pd.read_csv(path, **kwargs)
+
+
 def _create_beside(target: Path, suffix: str) -> Path:
     """Create an empty, uniquely named file beside `target` and return its path.
 
@@ -173,7 +202,7 @@ def user_table_columns(path: PathLike, model: type[ArtifactRow]) -> list[str]:
     """The column names of a user's CSV or Parquet table of `model` rows (its header only)."""
     p = Path(path)
     if _user_table_suffix(p, model) == ".csv":
-        return [str(c) for c in pd.read_csv(p, nrows=0).columns]
+        return [str(c) for c in read_csv(p, nrows=0).columns]
     return list(pq.read_schema(p).names)
 
 
@@ -207,7 +236,7 @@ def read_user_table(
     kinds = {s.name: s.kind for s in column_specs(model)}
     if _user_table_suffix(p, model) == ".csv":
         # text columns stay text ("001" is a name, not 1); the rest as pandas reads it
-        df = pd.read_csv(p, dtype={c: str for c, k in kinds.items() if k == "str"})
+        df = read_csv(p, dtype={c: str for c, k in kinds.items() if k == "str"})
     else:
         df = pq.read_table(p).to_pandas()
     df = df.assign(**{c: v for c, v in (defaults or {}).items() if c not in df.columns})

@@ -309,5 +309,17 @@ def main(argv: list[str]) -> None:
     print(f"predict: {len(request)} scene(s) with {args.model_dir} -> {args.out}")
 
 
+def run(argv: list[str]) -> int:
+    """`main`, with a refused request reported as one line on stderr, as argparse reports a
+    usage error, rather than a traceback: the message names the file, row and column."""
+    try:
+        main(argv)
+    except (ValueError, KeyError, FileNotFoundError) as err:
+        message = err.args[0] if isinstance(err, KeyError) and err.args else err
+        print(f"python -m tptraj.predict: error: {message}", file=sys.stderr)
+        return 1
+    return 0
+
+
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    sys.exit(run(sys.argv[1:]))

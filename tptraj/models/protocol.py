@@ -214,9 +214,22 @@ def model_config(
     return cls, io.validate_params(config, cls.config_class, f"models.{name}", path)
 
 
+def trained_beside(directory: str | Path) -> str:
+    """What a path that holds no saved model should have been, for its error: the models
+    inside it (`models/` given for `models/<key>`), else those beside it (a mistyped key)."""
+    d = Path(directory)
+    for where, folder in (("inside it", d), ("beside it", d.parent)):
+        found = sorted(str(c.parent) for c in folder.glob("*/config.json"))
+        if found:
+            return f"no config.json; the trained models {where}: {', '.join(found)}"
+    return "no config.json, and no trained model beside it: run `dvc repro` first"
+
+
 def load_model(directory: str | Path) -> TrajectoryModel:
     """A fitted model saved by `save`, of the registered class its config.json names."""
     path = Path(directory) / "config.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"{directory}: not a trained model ({trained_beside(directory)})")
     name = io.read_json(path).get("model")
     if not isinstance(name, str):
         raise ValueError(f"{path}: expected the key 'model' (a registered model), got {name!r}")

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from tptraj.geometry import FloatArray, check_rotation_matrix, collinearity_ratio
-from tptraj.io import open_text, read_json
+from tptraj.io import open_text, read_json, separator_problem
 from tptraj.opencv_json import parse_matrix_node
 
 DIST_LENGTHS = (4, 5, 8, 12, 14)
@@ -240,6 +240,8 @@ def read_demos_csv(path: str | Path) -> list[DemoEntry]:
     p = str(path)
     with open_text(path) as handle:
         rows = list(csv.reader(handle))
+    if rows and (problem := separator_problem(",".join(rows[0]))):
+        raise CalibrationError(f"{p}: row 1: {problem}")
     expected = ["demo_id", "task", "individuals", "notes"]
     if not rows or [c.strip() for c in rows[0]] != expected:
         raise CalibrationError(

@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 
 from tptraj.geometry import FloatArray
-from tptraj.io import open_text
+from tptraj.io import open_text, separator_problem
 
 # formats.md §1.1: <video stem><scorer>[tracker][_filtered].(h5|csv)
 DLC_NAME_RE = re.compile(
@@ -132,6 +132,8 @@ def _split(line: str) -> list[str]:
 
 
 def _sniff_header(path: str, lines: list[str]) -> tuple[str, ...]:
+    if problem := separator_problem(lines[0]):
+        raise DlcFormatError(f"{path}: row 1: {problem}")
     firsts = tuple(_split(line)[0].lower() for line in lines[:4])
     for variant in HEADER_VARIANTS:
         if firsts[: len(variant)] == variant:

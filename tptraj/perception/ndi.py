@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from tptraj.geometry import FloatArray, quat_from_scalar_first
-from tptraj.io import open_text
+from tptraj.io import open_text, separator_problem
 
 SENTINEL_ABS = 1e20
 QUAT_NORM_TOL = 1e-3
@@ -188,6 +188,8 @@ def read_ndi_track_csv(path: str | Path, tool: str | None = None) -> ToolTrack:
         rows = [r for r in csv.reader(handle)]
     if not rows:
         raise NdiFormatError(f"{p}: row 1: empty file (expected an NDI Track header)")
+    if problem := separator_problem(",".join(rows[0])):
+        raise NdiFormatError(f"{p}: row 1: {problem}")
     header = [c.strip() for c in rows[0]]
     if not header or header[0] != "Tools":
         raise NdiFormatError(
@@ -264,6 +266,8 @@ def read_ndi_capi_csv(path: str | Path, tool: str | None = None) -> ToolTrack:
     p = str(path)
     with open_text(path) as handle:
         rows = [r for r in csv.reader(handle)]
+    if rows and (problem := separator_problem(",".join(rows[0]))):
+        raise NdiFormatError(f"{p}: row 1: {problem}")
     header = [c.strip() for c in rows[0]] if rows else []
     if not header or header[0] != "#Tools":
         raise NdiFormatError(
