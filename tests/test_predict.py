@@ -358,3 +358,28 @@ def test_the_command_reports_a_refused_request_in_one_line(
         "the trained models beside it: models/ridge, models/tpgmm)\n"
     )
     assert not Path("again.csv").exists()
+
+
+def test_a_request_far_outside_the_training_scenes_is_warned_of(
+    project: DemoSet, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A table typed in metres is predicted (the models extrapolate without a word), with one
+    warning per task on stderr naming the first such object's line."""
+    table = request_table(project)
+    table.to_csv("request.csv", index=False)
+    assert run(["models/ridge", "request.csv", "out.csv"]) == 0
+    assert "warning" not in capsys.readouterr().err
+    table.assign(**{c: table[c] / 1000 for c in ("x", "y", "z")}).to_csv("metres.csv", index=False)
+    assert run(["models/ridge", "metres.csv", "out_m.csv"]) == 0
+    warnings = capsys.readouterr().err.splitlines()
+    tasks = sorted(table["task"].unique())
+    assert len(warnings) == len(tasks)
+    first = table.index[table["task"] == tasks[0]][0]
+    n = int((table["task"] == tasks[0]).sum())
+    assert warnings[0].startswith(
+        f"python -m tptraj.predict: warning: metres.csv: {n} of the {n} objects of task "
+        f"'{tasks[0]}' lie farther than 5 times the farthest training object from their centre, "
+        f"e.g. line {first + 2}: '{table['individual'][first]}' at ("
+    )
+    assert warnings[0].endswith("so the prediction extrapolates (are the positions world mm?)")
+    assert Path("out_m.csv").exists()

@@ -13,6 +13,9 @@ Each trajectory has its task's length in the training data (`paths.normalised` o
 ./params.yaml, so run it from the project root): the DTW-aligned length every method was fitted
 to, which the frame-based methods require. `--steps N` sets every task's length instead, and
 `--steps TASK=N` (repeatable) one task's, the others keeping N or their training length.
+
+A refused request is reported in one line on stderr (exit status 1). Objects far outside the
+training scenes (`far_from_training`: a table in metres) are predicted, with a warning.
 """
 
 from __future__ import annotations
@@ -37,7 +40,7 @@ from schemas.params.base import PathsParams
 from schemas.requests import QUAT_TOLERANCE, SceneRequestRow
 from tptraj import io
 from tptraj.cli import positive_int
-from tptraj.data import DemoSet
+from tptraj.data import DemoSet, read_stats
 from tptraj.geometry import quat_normalise
 from tptraj.models.frames import task_n_steps
 from tptraj.models.protocol import load_model
@@ -199,11 +202,12 @@ def unit_quaternions(
 
 
 def training_data_of_project() -> tuple[DemoSet, Path]:
-    """The training data (no trajectories) of the project in the working directory, and its
-    folder (`paths.normalised` of ./params.yaml)."""
+    """The training data (normalised, no trajectories) of the project in the working directory,
+    and its folder (`paths.normalised` of ./params.yaml)."""
     try:
         normalised = Path(io.load_params("paths", PathsParams).normalised)
-        return DemoSet.read(normalised, with_trajectories=False), normalised
+        stats = read_stats(normalised / "stats.json")
+        return DemoSet.read(normalised, stats, with_trajectories=False), normalised
     except FileNotFoundError as err:
         raise FileNotFoundError(
             f"{err}; without --steps the trajectory lengths come from the training data "
@@ -218,6 +222,51 @@ def training_lengths(demos: DemoSet, normalised: Path) -> dict[str, int]:
         return {str(t): task_n_steps(demos, t) for t in sorted(demos.index["task"].unique())}
     except ValueError as err:
         raise ValueError(f"{normalised}/index.parquet: {err} (or pass --steps)") from err
+
+
+# A sanity check of units and typos, not a novelty detector: the rotation augmentation alone
+# takes the synthetic lab's training objects up to 3.6 times as far as the recorded ones.
+FAR_FACTOR = 5.0
+
+
+def far_from_training(
+    objects: pd.DataFrame, training: DemoSet, source: str, row_name: RowName = row_position
+) -> list[str]:
+    """One warning per task for the requested objects (world mm) farther from the centre of
+    the task's recorded training objects than FAR_FACTOR times the farthest of those: a table
+    in metres, or a dropped sign or digit, which every model would extrapolate to without a
+    word. training: the project's demos (its train split is used), normalised or world mm."""
+    # a task with one recorded object has no spread: the trajectories' scale stands in
+    floor = training.stats.scale if training.stats is not None else 0.0
+    train = training.split("train").to_world()
+    train = train.select(train.recorded_ids)
+    task_of = train.index.set_index("demo_id")["task"]
+    seen = train.scenes.assign(task=train.scenes["demo_id"].map(task_of))
+    requested = objects[["x", "y", "z"]].to_numpy(np.float64)
+    warnings = []
+    for task in sorted(objects["task"].unique()):
+        points = seen.loc[seen["task"] == task, ["x", "y", "z"]].to_numpy(np.float64)
+        if not len(points):
+            continue  # a task without training demos: request_demos names it
+        centre = points.mean(axis=0)
+        radius = max(float(np.linalg.norm(points - centre, axis=1).max()), floor)
+        rows = np.flatnonzero((objects["task"] == task).to_numpy())
+        distance = np.linalg.norm(requested[rows] - centre, axis=1)
+        far = np.flatnonzero(distance > FAR_FACTOR * radius)
+        if not len(far):
+            continue
+        where = int(rows[far[0]])
+        first = objects.iloc[where]
+        position = ", ".join(f"{v:.6g}" for v in first[["x", "y", "z"]])
+        warnings.append(
+            f"{source}: {len(far)} of the {len(rows)} objects of task {task!r} "
+            f"{'lies' if len(far) == 1 else 'lie'} farther than {FAR_FACTOR:g} times the "
+            f"farthest training object from their centre, e.g. {row_name(where)}: "
+            f"{first['individual']!r} at ({position}) is {distance[far[0]]:.0f} mm from it "
+            f"(the farthest training object: {radius:.0f} mm), so the prediction extrapolates "
+            "(are the positions world mm?)"
+        )
+    return warnings
 
 
 def position_only_types(demos: DemoSet) -> set[str]:
@@ -304,6 +353,9 @@ def main(argv: list[str]) -> None:
     tasks = [str(task) for task in objects["task"].unique()]
     steps = requested_lengths(tasks, args.steps, lengths)
     request = request_demos(objects, steps, str(args.scenes), row_name)
+    if training is not None:
+        for warning in far_from_training(objects, training[0], str(args.scenes), row_name):
+            print(f"python -m tptraj.predict: warning: {warning}", file=sys.stderr)
     predicted = model.predict(request)
     io.write_user_table(predicted, TrajectoryRow, args.out)
     print(f"predict: {len(request)} scene(s) with {args.model_dir} -> {args.out}")
