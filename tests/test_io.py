@@ -17,6 +17,7 @@ import yaml
 from schemas.contract import ContractError
 from schemas.demos import SceneRow, TrajectoryRow
 from schemas.params.base import SceneParams
+from schemas.params.importer import ImportPosesParams
 from schemas.prep_reports import StatsFile
 from tests.test_contract import trajectory
 from tptraj import io
@@ -152,6 +153,17 @@ def test_params_unknown_key_rejected(tmp_path: Path) -> None:
     path.write_text(yaml.safe_dump({"scene": {"up_axis": "y", "bogus": 1}}))
     with pytest.raises(ValueError, match=r"params 'scene.bogus': Extra inputs"):
         io.load_params("scene", SceneParams, path)
+    # a misspelt key names the closest known one, in a nested section too
+    path.write_text(yaml.safe_dump({"scene": {"up_axs": "y"}}))
+    with pytest.raises(ValueError, match=r"'scene.up_axs': .*; did you mean 'up_axis'\? known"):
+        io.load_params("scene", SceneParams, path)
+    path.write_text(yaml.safe_dump({"import_poses": {"assembly": {"manifst": "n5_v3t3"}}}))
+    with pytest.raises(
+        ValueError,
+        match=r"'import_poses.assembly.manifst': .*; did you mean 'manifest'\? known keys: "
+        r"manifest, seed, drop_objects",
+    ):
+        io.load_params("import_poses", ImportPosesParams, path)
     path.write_text(yaml.safe_dump({"scene": {"up_axis": "w"}}))
     with pytest.raises(ValueError, match=r"params 'scene.up_axis'"):
         io.load_params("scene", SceneParams, path)

@@ -8,13 +8,14 @@ check that before the data.
 
 from __future__ import annotations
 
+import difflib
 import json
 import os
 import secrets
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
-from typing import IO, Any, TypeVar
+from typing import IO, Any, TypeVar, get_args
 
 import numpy as np
 import pandas as pd
@@ -296,17 +297,38 @@ def read_record(path: PathLike, model: type[P]) -> P:
     try:
         return model.model_validate(read_json(path))
     except ValidationError as err:
-        loc, problem = _first_error(err)
+        loc, problem = _first_error(err, model)
         raise ValueError(
             f"{path}: '{loc or '(top level)'}': {problem}; expected a {model.__name__}"
         ) from err
 
 
-def _first_error(err: ValidationError) -> tuple[str, str]:
-    """(dotted key, "message (got value)") of a validation error's first entry."""
+def _first_error(err: ValidationError, model: type[BaseModel]) -> tuple[str, str]:
+    """(dotted key, "message (got value)") of a validation error's first entry; an unknown key
+    of `model` (or of a model nested in it) names the keys it may have, the closest first."""
     first = err.errors()[0]
     loc = ".".join(str(p) for p in first["loc"])
-    return loc, f"{first['msg']} (got {first.get('input')!r})"
+    problem = f"{first['msg']} (got {first.get('input')!r})"
+    if first["type"] == "extra_forbidden":
+        known = _known_keys(model, first["loc"][:-1])
+        if known:
+            close = difflib.get_close_matches(str(first["loc"][-1]), known, n=1)
+            hint = f"did you mean '{close[0]}'? " if close else ""
+            problem += f"; {hint}known keys: {', '.join(known)}"
+    return loc, problem
+
+
+def _known_keys(model: type[BaseModel], path: tuple[int | str, ...]) -> list[str]:
+    """The field names of the model at key path `path` under `model` ([] where the path leads
+    elsewhere than to a model, e.g. into a list)."""
+    for key in path:
+        field = model.model_fields.get(str(key))
+        candidates = () if field is None else (field.annotation, *get_args(field.annotation))
+        models = [a for a in candidates if isinstance(a, type) and issubclass(a, BaseModel)]
+        if not models:
+            return []
+        model = models[0]
+    return list(model.model_fields)
 
 
 def write_text_atomic(path: PathLike, write: Callable[[IO[str]], None]) -> None:
@@ -357,7 +379,7 @@ def validate_params(data: Any, model: type[P], section: str, path: PathLike = "p
     try:
         return model.model_validate(data)
     except ValidationError as err:
-        loc, problem = _first_error(err)
+        loc, problem = _first_error(err, model)
         raise ValueError(f"{path}: params '{section}.{loc}': {problem}") from err
 
 
