@@ -305,7 +305,7 @@ def read_record(path: PathLike, model: type[P]) -> P:
 
 def _first_error(err: ValidationError, model: type[BaseModel]) -> tuple[str, str]:
     """(dotted key, "message (got value)") of a validation error's first entry; an unknown key
-    of `model` (or of a model nested in it) names the keys it may have, the closest first."""
+    of `model` (or of a model nested in it) names the closest known key and lists them all."""
     first = err.errors()[0]
     loc = ".".join(str(p) for p in first["loc"])
     problem = f"{first['msg']} (got {first.get('input')!r})"
