@@ -54,6 +54,9 @@ class TriangulateReport(JsonRecord):
     demos: dict[str, TriangulateDemo]
     totals: PointCounts
     params: dict[str, Any]
+    # folders of recordings that demos.csv does not list, so not read; the key is written
+    # only when there is one
+    unlisted_folders: list[str] = Field(default_factory=list)
 
 
 class FrameRejections(JsonRecord):

@@ -7,8 +7,11 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+import yaml
 
 from schemas.params.perception import FitPosesParams, TriangulateParams
+from stages.triangulate import main as triangulate
+from tptraj import io
 from tptraj.perception.check import check_recordings, main
 
 PARAMS = (TriangulateParams(), FitPosesParams())
@@ -70,3 +73,31 @@ def test_a_session_that_does_not_read_is_the_one_problem(raw: Path) -> None:
     session, problems = check_recordings(raw, *PARAMS)
     assert session is None and len(problems) == 1
     assert problems[0].startswith(f"{demos_csv}: row 1: expected header demo_id,task,")
+
+
+def test_a_folder_that_demos_csv_does_not_list_is_reported(
+    raw: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A forgotten demos.csv row: before, the folder was never read and nothing said so. Now
+    the check notes it and the triangulate stage reports and prints it; a folder without a
+    CSV or text file (videos, say) and session/ are not recordings."""
+    demos_csv = raw / "demos.csv"
+    lines = demos_csv.read_text().splitlines(keepends=True)
+    forgotten = lines[3].split(",")[0]
+    demos_csv.write_text("".join(lines[:3] + lines[4:]))
+    (raw / "videos").mkdir()
+    (raw / "videos" / "left.mp4").write_bytes(b"")
+    assert main([str(raw)]) == 0
+    assert capsys.readouterr().out.splitlines() == [
+        f"check: note: not in {demos_csv}, so not read: ['{forgotten}']",
+        f"check: {raw}: 29 demos, every file reads",
+    ]
+    root = Path(__file__).resolve().parents[1]
+    params = yaml.safe_load((root / "params.yaml").read_text())
+    params["paths"] = {**params["paths"], "raw": str(raw), "reports": "reports"}
+    (tmp_path / "params.yaml").write_text(yaml.safe_dump(params))
+    monkeypatch.chdir(tmp_path)
+    triangulate()
+    assert io.read_json("reports/triangulate.json")["unlisted_folders"] == [forgotten]
+    out = capsys.readouterr().out
+    assert f"triangulate: not in {demos_csv}, so not read: ['{forgotten}']" in out

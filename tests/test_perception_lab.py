@@ -199,4 +199,5 @@ def test_stages_run_end_to_end(small_lab: Any, tmp_path: Path) -> None:
     io.read_table(tmp_path / "markers.parquet", MarkerRow)
     report = io.read_json(tmp_path / "reports" / "perception.json")
     assert {"flagged", "dropped", "demos", "gripper_gaps"} <= set(report)
-    assert (tmp_path / "reports" / "triangulate.json").exists()
+    # every folder of recordings is listed in demos.csv: the report has no unlisted_folders
+    assert "unlisted_folders" not in io.read_json(tmp_path / "reports" / "triangulate.json")

@@ -5,13 +5,13 @@ it, and every problem listed at once.
 
 RAW defaults to `paths.raw` of ./params.yaml; its `triangulate` and `fit_poses` sections give
 the readers' params (pcutoff, which DLC output, truncation, the tracker's clock), their
-defaults where there is no ./params.yaml. The stages
-stop at the first malformed file; with 40 demos that is one rerun per typo. This reads the
-session files, then every demo's two DLC files and its tracker export with the same readers
-and checks (`read_stereo_pair`, `read_demo_tracker`, `on_camera_frames`) and reports one line
-per failing file, each naming the file, row and column. Exit status 0 when every file reads,
-1 otherwise. It does not triangulate or fit: a demo that reads may still be dropped by the
-fits (counted in reports/perception.json).
+defaults where there is no ./params.yaml. The stages stop at the first malformed file; with 40
+demos that is one rerun per typo. This reads the session files, then every demo's two DLC files
+and its tracker export with the same readers and checks (`read_stereo_pair`,
+`read_demo_tracker`, `on_camera_frames`) and reports one line per failing file, each naming the
+file, row and column. Exit status 0 when every file reads, 1 otherwise; a folder of recordings
+that demos.csv does not list is noted. It does not triangulate or fit: a demo that reads may
+still be dropped by the fits (counted in reports/perception.json).
 """
 
 from __future__ import annotations
@@ -30,6 +30,7 @@ from tptraj.perception.session import (
     read_demo_tracker,
     read_session,
     read_stereo_pair,
+    unlisted_folders,
 )
 
 # what a malformed or missing file raises; anything else is a bug, and keeps its traceback
@@ -80,6 +81,9 @@ def main(argv: list[str]) -> int:
     params = (_params(TriangulateParams, "triangulate"), _params(FitPosesParams, "fit_poses"))
     session, problems = check_recordings(raw, *params)
     n_demos = "" if session is None else f"{len(session.demos)} demos, "
+    unlisted = [] if session is None else unlisted_folders(raw, session.demos)
+    if unlisted:  # perhaps on purpose (a recording left out), so a note, not a problem
+        print(f"check: note: not in {Path(raw) / 'demos.csv'}, so not read: {unlisted}")
     if not problems:
         print(f"check: {raw}: {n_demos}every file reads")
         return 0

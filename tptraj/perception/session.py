@@ -92,6 +92,21 @@ def read_session(raw: str | Path) -> Session:
     )
 
 
+def unlisted_folders(raw: str | Path, demos: list[DemoEntry]) -> list[str]:
+    """The folders under `raw`, other than `session/`, that hold a CSV or text file (a demo's
+    recordings, by the layout) but that demos.csv does not list: they are not read, which a
+    forgotten demos.csv row would otherwise make silent."""
+    listed = {d.demo_id for d in demos}
+    return sorted(
+        folder.name
+        for folder in Path(raw).iterdir()
+        if folder.is_dir()
+        and folder.name != "session"
+        and folder.name not in listed
+        and any(f.suffix.lower() in (".csv", ".txt") for f in folder.iterdir())
+    )
+
+
 @dataclass(frozen=True)
 class StereoPair:
     left: DlcTable
