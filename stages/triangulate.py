@@ -17,13 +17,18 @@ from schemas.params.perception import TriangulateParams
 from schemas.perception_reports import TriangulateReport
 from tptraj import io
 from tptraj.perception.calibration import read_calibration, read_demos_csv, read_templates
-from tptraj.perception.session import read_stereo_pair, triangulate_demos, unlisted_folders
+from tptraj.perception.session import (
+    read_stereo_pair,
+    recordings_folder,
+    triangulate_demos,
+    unlisted_folders,
+)
 
 
 def main() -> None:
     paths = io.load_params("paths", PathsParams)
     params = io.load_params("triangulate", TriangulateParams)
-    raw = Path(paths.raw)
+    raw = recordings_folder(paths.raw)
     calib = read_calibration(raw / "session" / "calibration.json")
     templates = read_templates(raw / "session" / "templates.json")
     demos = read_demos_csv(raw / "demos.csv")

@@ -12,7 +12,8 @@ import yaml
 from schemas.params.perception import FitPosesParams, TriangulateParams
 from stages.triangulate import main as triangulate
 from tptraj import io
-from tptraj.perception.check import check_recordings, main
+from tptraj.cli import run_command
+from tptraj.perception.check import PROG, check_recordings, main
 
 PARAMS = (TriangulateParams(), FitPosesParams())
 
@@ -101,3 +102,23 @@ def test_a_folder_that_demos_csv_does_not_list_is_reported(
     assert io.read_json("reports/triangulate.json")["unlisted_folders"] == [forgotten]
     out = capsys.readouterr().out
     assert f"triangulate: not in {demos_csv}, so not read: ['{forgotten}']" in out
+
+
+def test_a_missing_folder_or_bad_params_is_one_line(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    missing = tmp_path / "recordings"
+    session, problems = check_recordings(missing, *PARAMS)
+    assert session is None
+    assert problems == [
+        f"{missing}: recordings folder not found (params 'paths.raw': expected a folder with "
+        "demos.csv, session/ and one folder per demo, docs/architecture.md §3)"
+    ]
+    monkeypatch.chdir(tmp_path)
+    Path("params.yaml").write_text(yaml.safe_dump({"triangulate": {"pcutof": 0.5}}))
+    assert run_command(PROG, main, [str(missing)]) == 1
+    assert capsys.readouterr().err == (
+        "python -m tptraj.perception.check: error: params.yaml: params 'triangulate.pcutof': "
+        "Extra inputs are not permitted (got 0.5); did you mean 'pcutoff'? known keys: "
+        f"{', '.join(TriangulateParams.model_fields)}\n"
+    )

@@ -1,8 +1,31 @@
-"""Argument types shared by the project's command-line scripts (benchmarks, sweeps)."""
+"""What the project's command-line scripts share: argument types (benchmarks, sweeps) and how
+a user-facing command reports a refused input."""
 
 from __future__ import annotations
 
 import argparse
+import sys
+from collections.abc import Callable
+
+# what a malformed or missing input raises (each message names the file, row and column);
+# anything else is a bug, and keeps its traceback
+INPUT_ERRORS = (ValueError, KeyError, FileNotFoundError)
+
+
+def error_message(err: BaseException) -> str:
+    """The message of an input error; a KeyError's str() would quote it."""
+    return str(err.args[0]) if isinstance(err, KeyError) and err.args else str(err)
+
+
+def run_command(prog: str, main: Callable[[list[str]], int | None], argv: list[str]) -> int:
+    """`main(argv)`'s exit status (0 for None), with an input error reported in one line on
+    stderr, `<prog>: error: <message>`, and status 1, as argparse reports a usage error."""
+    try:
+        status = main(argv)
+    except INPUT_ERRORS as err:
+        print(f"{prog}: error: {error_message(err)}", file=sys.stderr)
+        return 1
+    return 0 if status is None else status
 
 
 def positive_int(text: str) -> int:

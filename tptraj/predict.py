@@ -39,12 +39,13 @@ from schemas.demos import IndexRow, SceneRow, TrajectoryRow
 from schemas.params.base import PathsParams
 from schemas.requests import QUAT_TOLERANCE, SceneRequestRow
 from tptraj import io
-from tptraj.cli import positive_int
+from tptraj.cli import positive_int, run_command
 from tptraj.data import DemoSet, read_stats
 from tptraj.geometry import quat_normalise
 from tptraj.models.frames import task_n_steps
 from tptraj.models.protocol import load_model
 
+PROG = "python -m tptraj.predict"
 SCENE_ONLY = ["task"]  # request columns that describe the scene, not the object
 QUAT = list(QUAT_COLUMNS)
 IDENTITY = (0.0, 0.0, 0.0, 1.0)
@@ -311,7 +312,7 @@ def requested_lengths(
 
 def main(argv: list[str]) -> None:
     parser = argparse.ArgumentParser(
-        prog="python -m tptraj.predict",
+        prog=PROG,
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,  # keep the layout of __doc__
     )
@@ -355,22 +356,15 @@ def main(argv: list[str]) -> None:
     request = request_demos(objects, steps, str(args.scenes), row_name)
     if training is not None:
         for warning in far_from_training(objects, training[0], str(args.scenes), row_name):
-            print(f"python -m tptraj.predict: warning: {warning}", file=sys.stderr)
+            print(f"{PROG}: warning: {warning}", file=sys.stderr)
     predicted = model.predict(request)
     io.write_user_table(predicted, TrajectoryRow, args.out)
     print(f"predict: {len(request)} scene(s) with {args.model_dir} -> {args.out}")
 
 
 def run(argv: list[str]) -> int:
-    """`main`, with a refused request reported as one line on stderr, as argparse reports a
-    usage error, rather than a traceback: the message names the file, row and column."""
-    try:
-        main(argv)
-    except (ValueError, KeyError, FileNotFoundError) as err:
-        message = err.args[0] if isinstance(err, KeyError) and err.args else err
-        print(f"python -m tptraj.predict: error: {message}", file=sys.stderr)
-        return 1
-    return 0
+    """`main` as a command: a refused request is one line on stderr and exit status 1."""
+    return run_command(PROG, main, argv)
 
 
 if __name__ == "__main__":

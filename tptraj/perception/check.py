@@ -24,6 +24,7 @@ from typing import TypeVar
 from schemas.params.base import ParamsSection, PathsParams
 from schemas.params.perception import FitPosesParams, TriangulateParams
 from tptraj import io
+from tptraj.cli import INPUT_ERRORS, error_message, run_command
 from tptraj.perception.session import (
     Session,
     on_camera_frames,
@@ -33,13 +34,8 @@ from tptraj.perception.session import (
     unlisted_folders,
 )
 
-# what a malformed or missing file raises; anything else is a bug, and keeps its traceback
-PROBLEMS = (ValueError, KeyError, FileNotFoundError)
+PROG = "python -m tptraj.perception.check"
 P = TypeVar("P", bound=ParamsSection)
-
-
-def _message(err: Exception) -> str:
-    return str(err.args[0]) if isinstance(err, KeyError) and err.args else str(err)
 
 
 def check_recordings(
@@ -49,18 +45,18 @@ def check_recordings(
     problem found, one message per failing file, in demos.csv order."""
     try:
         session = read_session(raw)
-    except PROBLEMS as err:  # without the calibration and demos.csv no demo can be read
-        return None, [_message(err)]
+    except INPUT_ERRORS as err:  # without the calibration and demos.csv no demo can be read
+        return None, [error_message(err)]
     problems = []
     for demo in session.demos:
         try:
             read_stereo_pair(raw, demo, session.calibration, triangulate, session.templates)
-        except PROBLEMS as err:
-            problems.append(_message(err))
+        except INPUT_ERRORS as err:
+            problems.append(error_message(err))
         try:
             on_camera_frames(read_demo_tracker(raw, demo, session.tool), fit_poses)
-        except PROBLEMS as err:
-            problems.append(_message(err))
+        except INPUT_ERRORS as err:
+            problems.append(error_message(err))
     return session, problems
 
 
@@ -71,7 +67,7 @@ def _params(model: type[P], section: str) -> P:
 
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(
-        prog="python -m tptraj.perception.check",
+        prog=PROG,
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -94,4 +90,4 @@ def main(argv: list[str]) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main(sys.argv[1:]))
+    sys.exit(run_command(PROG, main, sys.argv[1:]))

@@ -67,9 +67,21 @@ class Session:
         return "simulate" if self.calibration.source.startswith(SIM_SOURCE_PREFIX) else "recording"
 
 
+def recordings_folder(raw: str | Path) -> Path:
+    """`raw` (params `paths.raw`), which must be a folder: else every session file would be
+    reported missing in turn."""
+    r = Path(raw)
+    if not r.is_dir():
+        raise FileNotFoundError(
+            f"{r}: recordings folder not found (params 'paths.raw': expected a folder with "
+            "demos.csv, session/ and one folder per demo, docs/architecture.md §3)"
+        )
+    return r
+
+
 def read_session(raw: str | Path) -> Session:
     """The session files and demos.csv under `raw`; demos' object types must have templates."""
-    r = Path(raw)
+    r = recordings_folder(raw)
     s = r / "session"
     templates = read_templates(s / "templates.json")
     demos = read_demos_csv(r / "demos.csv")
