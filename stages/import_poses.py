@@ -28,6 +28,8 @@ def main() -> None:
         f"import_poses: {result.report['n_demos']} demos from {result.report['source']} "
         f"({len(result.report['excluded'])} excluded, see {paths.reports}/import_poses.json)"
     )
+    if "length_unit_warning" in result.report:
+        print(f"import_poses: warning: {result.report['length_unit_warning']}")
 
 
 if __name__ == "__main__":

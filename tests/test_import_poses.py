@@ -260,3 +260,37 @@ def test_stage_writes_valid_artifacts_from_a_subfolder(tmp_path, rng, monkeypatc
     report = io.read_json("out/reports/import_poses.json")
     assert report["n_demos"] == 3 and report["excluded"] == []
     assert report["source"] == str(data)
+
+
+def test_a_dataset_in_metres_declared_as_mm_is_warned_of(tmp_path, rng, monkeypatch, capsys):
+    """Before, it imported 1000 times too small without a word (every error in "mm" then a
+    thousandth of the truth); the warning is in the report and the stage's output, and a
+    dataset in mm gets none."""
+    from stages import import_poses
+
+    scenes, traj, demos = _dataset(rng)
+    assert (
+        "length_unit_warning"
+        not in import_pose_level(scenes, traj, demos, ImportPosesParams()).report
+    )
+    xyz = ["x", "y", "z"]
+    metres = traj.assign(**{c: traj[c] / 1000 for c in xyz})
+    scenes_m = scenes.assign(**{c: scenes[c] / 1000 for c in xyz})
+    report = import_pose_level(scenes_m, metres, demos, ImportPosesParams()).report
+    assert report["length_unit_warning"] == (
+        "trajectories: the gripper's positions span 0.04 mm over every demo (a workspace spans "
+        "hundreds): a dataset in metres? set import_poses.length_unit: m"
+    )
+    declared = import_pose_level(scenes_m, metres, demos, ImportPosesParams(length_unit="m"))
+    assert "length_unit_warning" not in declared.report
+    data = tmp_path / "poses"
+    data.mkdir()
+    for name, df in (("scenes", scenes_m), ("trajectories", metres), ("demos", demos)):
+        df.to_csv(data / f"{name}.csv", index=False)
+    (tmp_path / "pyproject.toml").write_text("")
+    params = {"paths": {}, "import_poses": {"source": "poses"}}
+    (tmp_path / "params.yaml").write_text(yaml.safe_dump(params))
+    monkeypatch.chdir(tmp_path)
+    import_poses.main()
+    assert "import_poses: warning: " in capsys.readouterr().out
+    assert "length_unit_warning" in io.read_json("reports/import_poses.json")

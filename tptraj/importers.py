@@ -34,6 +34,11 @@ QUAT_NORM_TOL = 1e-3
 SPLITS = ("train", "val", "test", "unassigned")
 
 
+# a gripper's positions over a whole dataset span hundreds of mm; a dataset in metres, read
+# as mm, spans about one
+MM_SPAN_AT_LEAST = 10.0
+
+
 class DatasetFormatError(ValueError):
     """A dataset file breaks its format. The message names file, row, column and expectation."""
 
@@ -308,6 +313,14 @@ def import_pose_level(
     t_q, t_ignored = _orientation(
         trajectories, params.gripper_orientation, nm["trajectories"], "gripper_orientation"
     )
+    span = float(np.ptp(t_xyz, axis=0).max()) if len(t_xyz) else 0.0
+    if params.length_unit == "mm" and span < MM_SPAN_AT_LEAST:
+        # only then, so a dataset in mm keeps its report's bytes
+        report["length_unit_warning"] = (
+            f"{nm['trajectories']}: the gripper's positions span {span:.3g} mm over every "
+            "demo (a workspace spans hundreds): a dataset in metres? set "
+            "import_poses.length_unit: m"
+        )
     t_demo = t_demo[order]
     t_q, flips = _continuous_per_demo(t_demo, t_q[order])
     report["quaternion_sign_flips_fixed"] = flips
