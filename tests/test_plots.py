@@ -80,23 +80,27 @@ def test_no_text_overlaps_another_or_a_plot_and_all_lie_inside_the_figure(
     scale: float, offset: float, n_models: int
 ) -> None:
     for name, fig in figures(scale, offset, n_models).items():
-        fig.canvas.draw()
-        found = texts(fig)
-        words = [text for text, _, _ in found]
-        boxes = np.array([box.extents for _, box, _ in found])  # (n, 4)
-        x1, y1 = fig.bbox.x1 + 0.5, fig.bbox.y1 + 0.5
-        outside = (
-            (boxes[:, 0] < -0.5) | (boxes[:, 1] < -0.5) | (boxes[:, 2] > x1) | (boxes[:, 3] > y1)
-        )
-        assert not outside.any(), f"{name}: outside the figure: {np.array(words)[outside]}"
-        clash = np.triu(overlapping(boxes, boxes), k=1)
-        pairs = [(words[i], words[j]) for i, j in zip(*np.nonzero(clash), strict=True)]
-        assert not pairs, f"{name}: texts overlap: {pairs[:5]}"
-        plots = np.array([ax.bbox.extents for ax in fig.axes])  # (n_axes, 4)
-        on_plot = overlapping(boxes, plots)
-        for k, (_, _, inside) in enumerate(found):
-            if inside is not None:
-                on_plot[k, inside] = False  # a legend lies inside its own axes
-        hits = [(words[i], j) for i, j in zip(*np.nonzero(on_plot), strict=True)]
-        assert not hits, f"{name}: texts on a plotting area (text, axes index): {hits[:5]}"
+        assert_legible(fig, name)
         plt.close(fig)
+
+
+def assert_legible(fig: Figure, name: str) -> None:
+    """No text of `fig` overlaps another or a plotting area (a legend may lie in its own
+    axes), and every text lies inside the figure."""
+    fig.canvas.draw()
+    found = texts(fig)
+    words = [text for text, _, _ in found]
+    boxes = np.array([box.extents for _, box, _ in found])  # (n, 4)
+    x1, y1 = fig.bbox.x1 + 0.5, fig.bbox.y1 + 0.5
+    outside = (boxes[:, 0] < -0.5) | (boxes[:, 1] < -0.5) | (boxes[:, 2] > x1) | (boxes[:, 3] > y1)
+    assert not outside.any(), f"{name}: outside the figure: {np.array(words)[outside]}"
+    clash = np.triu(overlapping(boxes, boxes), k=1)
+    pairs = [(words[i], words[j]) for i, j in zip(*np.nonzero(clash), strict=True)]
+    assert not pairs, f"{name}: texts overlap: {pairs[:5]}"
+    plots = np.array([ax.bbox.extents for ax in fig.axes])  # (n_axes, 4)
+    on_plot = overlapping(boxes, plots)
+    for k, (_, _, inside) in enumerate(found):
+        if inside is not None:
+            on_plot[k, inside] = False  # a legend lies inside its own axes
+    hits = [(words[i], j) for i, j in zip(*np.nonzero(on_plot), strict=True)]
+    assert not hits, f"{name}: texts on a plotting area (text, axes index): {hits[:5]}"

@@ -8,17 +8,21 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from matplotlib import pyplot as plt
 
 from schemas.contract import ContractError
 from schemas.demos import TrajectoryRow
 from schemas.requests import SceneRequestRow
 from stages.train import main as train
+from tests.test_plots import assert_legible
 from tests.test_train_stage import make_project
 from tptraj import io
-from tptraj.data import POSE, DemoSet
+from tptraj.data import POSE, DemoSet, read_stats
+from tptraj.geometry import axis_vector
 from tptraj.models.protocol import load_model
+from tptraj.plots import TOP_VIEW, request_figure
+from tptraj.predict import MAX_PLOTTED, run
 from tptraj.predict import main as predict
-from tptraj.predict import run
 
 COLUMNS = ["demo_id", "task", "individual", "object_type", "x", "y", "z"]
 COLUMNS += ["qx", "qy", "qz", "qw", "has_orientation"]
@@ -383,3 +387,97 @@ def test_a_request_far_outside_the_training_scenes_is_warned_of(
     )
     assert warnings[0].endswith("so the prediction extrapolates (are the positions world mm?)")
     assert Path("out_m.csv").exists()
+
+
+def test_plot_draws_each_scenes_prediction_over_its_tasks_training_demos(
+    project: DemoSet, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """--plot: per scene, the predicted path seen from above (scene.up_axis y: z right, x up)
+    with the scene's objects, and x, y, z over time, each over the grey paths of the task's
+    training demos; legible, and written as a PNG beside the table."""
+    request_table(project).to_csv("request.csv", index=False)
+    assert run(["models/ridge", "request.csv", "out.csv", "--plot", "check.png"]) == 0
+    assert capsys.readouterr().out.splitlines()[-1] == (
+        f"predict: {len(project)} of {len(project)} scene(s) drawn -> check.png"
+    )
+    assert Path("check.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+    predicted = io.read_user_table("out.csv", TrajectoryRow)
+    training = DemoSet.read("data/normalised", read_stats("data/normalised/stats.json"))
+    training = training.split("train").to_world()
+    fig = request_figure(predicted, project.without_trajectories(), training, "y")
+    assert_legible(fig, "request figure")
+    axes = np.array(fig.axes).reshape(len(project), 4)
+    for row, scene in zip(axes, project.demo_ids, strict=True):
+        path = predicted[predicted["demo_id"] == scene]
+        task = project.index.set_index("demo_id")["task"][scene]
+        top = row[0]
+        (line,) = [ln for ln in top.get_lines() if str(ln.get_gid()).startswith("predicted_")]
+        np.testing.assert_array_equal(line.get_xdata(), path["z"])
+        np.testing.assert_array_equal(line.get_ydata(), path["x"])
+        grey = [ln for ln in top.get_lines() if str(ln.get_gid()).startswith("training_")]
+        assert len(grey) == len(training.task(task))
+        objects = project.scenes[project.scenes["demo_id"] == scene]
+        legend = [t.get_text() for t in top.get_legend().get_texts()]
+        assert legend == [
+            f"{i} ({t})" for i, t in zip(objects["individual"], objects["object_type"], strict=True)
+        ]
+        for ax, axis in zip(row[1:], ["x", "y", "z"], strict=True):
+            (line,) = [ln for ln in ax.get_lines() if str(ln.get_gid()).startswith("predicted_")]
+            np.testing.assert_array_equal(line.get_xdata(), path["t"])
+            np.testing.assert_array_equal(line.get_ydata(), path[axis])
+    plt.close(fig)
+
+
+@pytest.mark.parametrize("up_axis", ["x", "y", "z", "-x", "-y", "-z"])
+def test_the_top_view_is_seen_from_above_not_mirrored(up_axis: str) -> None:
+    right, up = TOP_VIEW[up_axis]
+    np.testing.assert_array_equal(
+        np.cross(axis_vector(right), axis_vector(up)), axis_vector(up_axis)
+    )
+
+
+def test_plot_draws_the_first_scenes_of_a_long_request_and_refuses_other_suffixes(
+    project: DemoSet, capsys: pytest.CaptureFixture[str]
+) -> None:
+    table = request_table(project)
+    long = pd.concat([table, table.assign(demo_id=table["demo_id"] + "_again")])
+    n_scenes = long["demo_id"].nunique()
+    assert n_scenes > MAX_PLOTTED, "the test needs more scenes than a figure draws"
+    long.to_csv("long.csv", index=False)
+    assert run(["models/ridge", "long.csv", "out.csv", "--plot", "check.svg"]) == 0
+    assert capsys.readouterr().out.splitlines()[-1] == (
+        f"predict: {MAX_PLOTTED} of {n_scenes} scene(s) drawn -> check.svg"
+    )
+    drawing = Path("check.svg").read_text()
+    assert drawing.count('id="predicted_') == 4 * MAX_PLOTTED
+    assert 'id="training_' in drawing
+    with pytest.raises(SystemExit) as exit_status:
+        run(["models/ridge", "long.csv", "other.csv", "--plot", "check.jpg"])
+    assert exit_status.value.code == 2
+    assert "argument --plot: expected a figure file ending .png, .svg, .pdf, got 'check.jpg'" in (
+        capsys.readouterr().err
+    )
+    assert not Path("other.csv").exists() and not Path("check.jpg").exists()
+
+
+def test_plot_without_a_project_draws_the_predictions_alone(
+    project: DemoSet,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """Outside a project (lengths from --steps) there is no training data to draw, and the top
+    view looks down scene.up_axis's default, with a warning."""
+    request_table(project).to_csv("request.csv", index=False)
+    model = Path("models/ridge").resolve()
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    lengths = project.index.groupby("task")["n_steps"].first()
+    steps = [f"--steps={task}={n}" for task, n in lengths.items()]
+    assert run([str(model), "../request.csv", "out.csv", *steps, "--plot", "c.svg"]) == 0
+    assert "warning: no ./params.yaml: the top view looks down 'y'" in capsys.readouterr().err
+    drawing = Path("c.svg").read_text()
+    assert drawing.count('id="predicted_') == 4 * len(project)
+    assert 'id="training_' not in drawing

@@ -337,15 +337,29 @@ def write_text_atomic(path: PathLike, write: Callable[[IO[str]], None]) -> None:
         write(handle)
 
 
-def write_figures(figures: dict[str, Any], directory: PathLike, dpi: int) -> None:
-    """Each matplotlib figure as `<directory>/<filename>` PNG (atomically), then closed."""
+FIGURE_FORMATS = ("png", "svg", "pdf")
+
+
+def write_figure(fig: Any, path: PathLike, dpi: int) -> None:
+    """A matplotlib figure as `path` (atomically), in the format its suffix names (one of
+    FIGURE_FORMATS), then closed."""
     import matplotlib.pyplot as plt
 
+    kind = Path(path).suffix.lower().lstrip(".")
+    if kind not in FIGURE_FORMATS:
+        raise ValueError(f"{path}: expected a figure file ending {FIGURE_FORMATS}, got {kind!r}")
+    try:
+        with atomic_path(path, f".{kind}") as tmp:
+            fig.savefig(tmp, dpi=dpi, format=kind)
+    finally:
+        plt.close(fig)
+
+
+def write_figures(figures: dict[str, Any], directory: PathLike, dpi: int) -> None:
+    """Each matplotlib figure as `<directory>/<filename>` PNG (atomically), then closed."""
     Path(directory).mkdir(parents=True, exist_ok=True)
     for filename, fig in figures.items():
-        with atomic_path(Path(directory) / filename, ".png") as tmp:
-            fig.savefig(tmp, dpi=dpi, format="png")
-        plt.close(fig)
+        write_figure(fig, Path(directory) / filename, dpi)
 
 
 def read_params_file(path: PathLike = "params.yaml") -> dict[str, Any]:

@@ -7,6 +7,9 @@
   object is the step where the demos' median gripper–object distance is smallest (no grasp
   annotation exists); the goal step is the last step.
 - `ade_figure`: per-model ADE bars (± std) for every task.
+- `request_figure`: `tptraj.predict --plot`'s check of predictions for new scenes before a
+  robot runs them: per scene, the top view with its objects and x, y, z over time, each over
+  the task's training demos.
 
 Margins and gaps are fixed in inches (`place_grid`), wide enough for 5-digit tick labels, and
 not measured: `tight_layout` measures by drawing every axes once more (~40 % of the figures'
@@ -29,6 +32,16 @@ from matplotlib.ticker import MaxNLocator
 from tptraj.data import DemoSet
 
 XYZ = ["x", "y", "z"]
+# (right, up) of the picture seen from above, for each vertical axis: right x up = vertical,
+# so the top view is not mirrored
+TOP_VIEW = {
+    "x": ("y", "z"),
+    "y": ("z", "x"),
+    "z": ("x", "y"),
+    "-x": ("z", "y"),
+    "-y": ("x", "z"),
+    "-z": ("y", "x"),
+}
 
 
 def place_grid(
@@ -185,3 +198,72 @@ def evaluation_figures(
     for task in all_demos.tasks:
         out[f"correlation_{task}.png"] = correlation_figure(all_demos, task)
     return out
+
+
+def request_figure(
+    predicted: pd.DataFrame, request: DemoSet, training: DemoSet | None, up_axis: str
+) -> Figure:
+    """One row per requested scene: the top view (looking down `up_axis`) of the predicted
+    path, its start (circle) and end (square), and the scene's objects; then x, y, z over time.
+    Grey: the training demos of the scene's task (their paths, and their objects in the top
+    view), so that a path or an object outside what was taught shows.
+
+    predicted: TrajectoryRow table of `request`'s scenes, world mm; request: world DemoSet
+    without trajectories; training: world DemoSet with trajectories, or None (no context)."""
+    right, up = TOP_VIEW[up_axis]
+    scenes = request.demo_ids
+    task_of = request.index.set_index("demo_id")["task"]
+    fig, axes = plt.subplots(
+        len(scenes),
+        4,
+        figsize=(14, 3.1 * len(scenes) + 0.6),
+        squeeze=False,
+        gridspec_kw={"width_ratios": [1.25, 1, 1, 1]},
+    )
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for r, scene in enumerate(scenes):
+        task = str(task_of[scene])
+        path = predicted[predicted["demo_id"] == scene].sort_values("step")
+        top = axes[r, 0]
+        if training is not None:
+            taught = training.task(task)
+            assert taught.trajectories is not None
+            # gids name the lines for tests and in an SVG's element ids (unique, no spaces)
+            for k, (_, rows) in enumerate(taught.trajectories.groupby("demo_id", sort=False)):
+                top.plot(rows[right], rows[up], color="0.75", lw=0.6, gid=f"training_{r}_{k}")
+                for c, axis in enumerate(XYZ, start=1):
+                    axes[r, c].plot(rows["t"], rows[axis], color="0.75", lw=0.6)
+            top.scatter(taught.scenes[right], taught.scenes[up], s=6, color="0.6", zorder=2)
+        top.plot(path[right], path[up], color="k", lw=1.6, gid=f"predicted_{r}_0", zorder=3)
+        top.plot(path[right].iloc[:1], path[up].iloc[:1], "ko", ms=5, zorder=4)
+        top.plot(path[right].iloc[-1:], path[up].iloc[-1:], "ks", ms=5, zorder=4)
+        objects = request.scenes[request.scenes["demo_id"] == scene]
+        for k, (_, obj) in enumerate(objects.iterrows()):
+            top.scatter(
+                obj[right],
+                obj[up],
+                s=40,
+                marker="D",
+                color=colours[k % len(colours)],
+                edgecolor="k",
+                zorder=5,
+                label=f"{obj['individual']} ({obj['object_type']})",
+            )
+        top.set_aspect("equal", adjustable="datalim")
+        top.xaxis.set_major_locator(MaxNLocator(nbins=4))
+        top.set_title(f"{scene} ({task}): from above", fontsize=9)
+        top.set_xlabel(f"{right} (mm)", fontsize=8)
+        top.set_ylabel(f"{up} (mm)", fontsize=8)
+        top.legend(fontsize=6, loc="best")
+        for c, axis in enumerate(XYZ, start=1):
+            ax = axes[r, c]
+            ax.plot(path["t"], path[axis], color="k", lw=1.6, gid=f"predicted_{r}_{c}")
+            ax.set_title(f"{axis} (mm)", fontsize=9)
+            ax.set_xlabel("t (s)", fontsize=8)
+        for ax in axes[r]:
+            ax.tick_params(labelsize=8)
+    title = "predicted (black) for each scene, over the training demos of its task (grey)"
+    if training is None:
+        title = "predicted trajectories (no training data to compare with)"
+    place_grid(fig, title, left=0.9, right=0.3, top=0.6, bottom=0.5, wgap=0.8, hgap=0.85)
+    return fig

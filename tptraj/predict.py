@@ -14,6 +14,10 @@ Each trajectory has its task's length in the training data (`paths.normalised` o
 to, which the frame-based methods require. `--steps N` sets every task's length instead, and
 `--steps TASK=N` (repeatable) one task's, the others keeping N or their training length.
 
+`--plot FIGURE` (.png, .svg or .pdf) also draws the first MAX_PLOTTED scenes' predictions
+over the training demos of their task (`tptraj.plots.request_figure`), to look at before a robot
+runs them.
+
 A refused request is reported in one line on stderr (exit status 1). Objects far outside the
 training scenes (`far_from_training`: a table in metres) are predicted, with a warning.
 """
@@ -36,7 +40,7 @@ from schemas.contract import (
     validate_frame,
 )
 from schemas.demos import IndexRow, SceneRow, TrajectoryRow
-from schemas.params.base import PathsParams
+from schemas.params.base import PathsParams, SceneParams
 from schemas.requests import QUAT_TOLERANCE, SceneRequestRow
 from tptraj import io
 from tptraj.cli import positive_int, run_command
@@ -44,11 +48,14 @@ from tptraj.data import DemoSet, read_stats
 from tptraj.geometry import quat_normalise
 from tptraj.models.frames import task_n_steps
 from tptraj.models.protocol import load_model
+from tptraj.plots import request_figure
 
 PROG = "python -m tptraj.predict"
 SCENE_ONLY = ["task"]  # request columns that describe the scene, not the object
 QUAT = list(QUAT_COLUMNS)
 IDENTITY = (0.0, 0.0, 0.0, 1.0)
+MAX_PLOTTED = 6  # scenes in a --plot figure: one row of four axes each
+PLOT_DPI = 100
 
 
 def request_demos(
@@ -202,13 +209,13 @@ def unit_quaternions(
     return objects.assign(**dict(zip(QUAT, q.T, strict=True)))
 
 
-def training_data_of_project() -> tuple[DemoSet, Path]:
-    """The training data (normalised, no trajectories) of the project in the working directory,
-    and its folder (`paths.normalised` of ./params.yaml)."""
+def training_data_of_project(with_trajectories: bool = False) -> tuple[DemoSet, Path]:
+    """The training data (normalised) of the project in the working directory, and its folder
+    (`paths.normalised` of ./params.yaml)."""
     try:
         normalised = Path(io.load_params("paths", PathsParams).normalised)
         stats = read_stats(normalised / "stats.json")
-        return DemoSet.read(normalised, stats, with_trajectories=False), normalised
+        return DemoSet.read(normalised, stats, with_trajectories), normalised
     except FileNotFoundError as err:
         raise FileNotFoundError(
             f"{err}; without --steps the trajectory lengths come from the training data "
@@ -310,6 +317,43 @@ def requested_lengths(
     return {**training(), **given} if len(given) < len(tasks) else given
 
 
+def figure_path(text: str) -> Path:
+    """argparse `type=` for --plot: a path whose suffix is a figure format."""
+    path = Path(text)
+    if path.suffix.lower().lstrip(".") not in io.FIGURE_FORMATS:
+        raise argparse.ArgumentTypeError(
+            f"expected a figure file ending {', '.join('.' + f for f in io.FIGURE_FORMATS)}, "
+            f"got {text!r}"
+        )
+    return path
+
+
+def up_axis_of_project() -> str:
+    """`scene.up_axis` of ./params.yaml; its default, with a warning, where there is none."""
+    try:
+        return io.load_params("scene", SceneParams).up_axis
+    except FileNotFoundError:
+        default = SceneParams().up_axis
+        print(
+            f"{PROG}: warning: no ./params.yaml: the top view looks down {default!r} "
+            "(scene.up_axis's default)",
+            file=sys.stderr,
+        )
+        return default
+
+
+def plot_request(
+    path: Path, predicted: pd.DataFrame, request: DemoSet, training: DemoSet | None
+) -> str:
+    """Draw the first MAX_PLOTTED scenes of `request` (world) with their `predicted` paths over
+    `training`'s train split (normalised or world, with trajectories) into `path`; what was
+    drawn, in words."""
+    shown = request.select(request.demo_ids[:MAX_PLOTTED])
+    context = None if training is None else training.split("train").to_world()
+    io.write_figure(request_figure(predicted, shown, context, up_axis_of_project()), path, PLOT_DPI)
+    return f"{len(shown)} of {len(request)} scene(s) drawn -> {path}"
+
+
 def main(argv: list[str]) -> None:
     parser = argparse.ArgumentParser(
         prog=PROG,
@@ -327,6 +371,12 @@ def main(argv: list[str]) -> None:
         metavar="N|TASK=N",
         help="trajectory length in steps, of every task (N) or of one (TASK=N, repeatable)",
     )
+    parser.add_argument(
+        "--plot",
+        type=figure_path,
+        metavar="FIGURE",
+        help=f"also draw the first {MAX_PLOTTED} scenes' predictions over the training demos",
+    )
     args = parser.parse_args(argv)
     if args.out.resolve() == args.scenes.resolve():
         raise ValueError(
@@ -338,7 +388,7 @@ def main(argv: list[str]) -> None:
     training: tuple[DemoSet, Path] | None = None
     missing: FileNotFoundError | None = None
     try:
-        training = training_data_of_project()
+        training = training_data_of_project(with_trajectories=args.plot is not None)
     except FileNotFoundError as err:  # needed only for the lengths --steps does not give
         missing = err
     objects, row_name = read_request(
@@ -360,6 +410,9 @@ def main(argv: list[str]) -> None:
     predicted = model.predict(request)
     io.write_user_table(predicted, TrajectoryRow, args.out)
     print(f"predict: {len(request)} scene(s) with {args.model_dir} -> {args.out}")
+    if args.plot is not None:
+        drawn = plot_request(args.plot, predicted, request, training[0] if training else None)
+        print(f"predict: {drawn}")
 
 
 def run(argv: list[str]) -> int:
