@@ -401,3 +401,9 @@ def load_params(section: str, model: type[P], path: PathLike = "params.yaml") ->
     """Validate one params section, or one entry of a section (`"models.ridge"`; an empty entry,
     `ridge:`, means every default); unknown keys and bad values name the section and key."""
     return validate_params(read_params_entry(section, path), model, section, path)
+
+
+def load_params_or_defaults(section: str, model: type[P], path: PathLike = "params.yaml") -> P:
+    """`load_params`, or the section's defaults where there is no params file (a command run
+    outside a project)."""
+    return load_params(section, model, path) if Path(path).is_file() else model()

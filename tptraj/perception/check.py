@@ -19,9 +19,8 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
-from typing import TypeVar
 
-from schemas.params.base import ParamsSection, PathsParams
+from schemas.params.base import PathsParams
 from schemas.params.perception import FitPosesParams, TriangulateParams
 from tptraj import io
 from tptraj.cli import INPUT_ERRORS, error_message, run_command
@@ -35,7 +34,6 @@ from tptraj.perception.session import (
 )
 
 PROG = "python -m tptraj.perception.check"
-P = TypeVar("P", bound=ParamsSection)
 
 
 def check_recordings(
@@ -60,11 +58,6 @@ def check_recordings(
     return session, problems
 
 
-def _params(model: type[P], section: str) -> P:
-    """Params section `section` of ./params.yaml, or its defaults where there is no such file."""
-    return io.load_params(section, model) if Path("params.yaml").is_file() else model()
-
-
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(
         prog=PROG,
@@ -74,7 +67,10 @@ def main(argv: list[str]) -> int:
     parser.add_argument("raw", nargs="?", type=Path, help="the recordings (default: paths.raw)")
     args = parser.parse_args(argv)
     raw = args.raw or Path(io.load_params("paths", PathsParams).raw)
-    params = (_params(TriangulateParams, "triangulate"), _params(FitPosesParams, "fit_poses"))
+    params = (
+        io.load_params_or_defaults("triangulate", TriangulateParams),
+        io.load_params_or_defaults("fit_poses", FitPosesParams),
+    )
     session, problems = check_recordings(raw, *params)
     n_demos = "" if session is None else f"{len(session.demos)} demos, "
     unlisted = [] if session is None else unlisted_folders(raw, session.demos)

@@ -79,10 +79,11 @@ def recordings_folder(raw: str | Path) -> Path:
     return r
 
 
-def read_session(raw: str | Path) -> Session:
-    """The session files and demos.csv under `raw`; demos' object types must have templates."""
+def read_session(raw: str | Path, session: str | Path | None = None) -> Session:
+    """The session files (`session`, default `<raw>/session`) and demos.csv under `raw`; demos'
+    object types must have templates."""
     r = recordings_folder(raw)
-    s = r / "session"
+    s = r / "session" if session is None else Path(session)
     templates = read_templates(s / "templates.json")
     demos = read_demos_csv(r / "demos.csv")
     for d in demos:
@@ -293,12 +294,6 @@ def fit_demos(
     dropped (listed in report['dropped']); a demo with a tracker gap longer than
     max_gap_frames is kept and listed in report['flagged'] for the filter stage.
     """
-    cfg = FitConfig(
-        params.min_collinearity_ratio,
-        params.loo_rms_drop,
-        params.loo_min_rms_mm,
-        params.max_fit_rms_mm,
-    )
     scenes, trajs, index = [], [], []
     per_demo: dict[str, Any] = {}
     flagged, dropped = [], []
@@ -348,41 +343,11 @@ def fit_demos(
         rep["gripper"]["camera_frames_beyond"] = max(camera_frames - n, 0)
         rows, missing = [], []
         for inst, otype in demo.individuals.items():
-            names = list(session.templates[otype])
-            template = np.stack([session.templates[otype][m] for m in names])
-            obs, mask = observed_markers(mk, inst, names, n)
-            fits = fit_frames(template, obs, mask, np.arange(n), cfg)
-            pose = initial_pose(
-                fits,
-                session.T_world_cam,
-                p_tip,
-                params.reach_mm,
-                params.min_frames,
-                params.outlier_mad,
-            )
-            if pose is None:
+            row, rep["objects"][inst] = scene_row(mk, did, inst, otype, session, n, p_tip, params)
+            if row is None:
                 missing.append(inst)
-                rep["objects"][inst] = {
-                    "frames_total": n,
-                    "frames_fitted": 0,
-                    "rejections": rejection_counts(fits),
-                }
-                continue
-            rep["objects"][inst] = pose.report
-            seen = mask[fits.ok].any(axis=0)
-            rows.append(
-                {
-                    "demo_id": did,
-                    "individual": inst,
-                    "object_type": otype,
-                    **dict(zip("xyz", pose.p.tolist(), strict=True)),
-                    **dict(zip(("qx", "qy", "qz", "qw"), pose.q.tolist(), strict=True)),
-                    "has_orientation": True,
-                    "fit_rms_mm": pose.report["rms_mm_median"],
-                    "n_markers": int(seen.sum()),
-                    "n_frames": pose.report["frames_used"],
-                }
-            )
+            else:
+                rows.append(row)
         if missing:
             dropped.append(
                 {
@@ -446,6 +411,54 @@ def fit_demos(
         pd.DataFrame(index),
         report,
     )
+
+
+def scene_row(
+    markers: pd.DataFrame,
+    demo_id: str,
+    individual: str,
+    object_type: str,
+    session: Session,
+    n_frames: int,
+    tip_world: FloatArray,
+    params: FitPosesParams,
+) -> tuple[dict[str, Any] | None, dict[str, Any]]:
+    """The SceneRow of one object of a demo (None when no frame fits) and its report: its
+    template fitted to its markers (a MarkerRow table of the demo) in each of `n_frames` camera
+    frames, and the initial pose taken from the frames before the gripper tip (tip_world, (F, 3)
+    per camera frame; F = 0: no gripper) comes within reach (`poses.initial_pose`)."""
+    cfg = FitConfig(
+        params.min_collinearity_ratio,
+        params.loo_rms_drop,
+        params.loo_min_rms_mm,
+        params.max_fit_rms_mm,
+    )
+    names = list(session.templates[object_type])
+    template = np.stack([session.templates[object_type][m] for m in names])
+    obs, mask = observed_markers(markers, individual, names, n_frames)
+    fits = fit_frames(template, obs, mask, np.arange(n_frames), cfg)
+    pose = initial_pose(
+        fits, session.T_world_cam, tip_world, params.reach_mm, params.min_frames, params.outlier_mad
+    )
+    if pose is None:
+        return None, {
+            "frames_total": n_frames,
+            "frames_fitted": 0,
+            "rejections": rejection_counts(fits),
+        }
+    seen = mask[fits.ok].any(axis=0)
+    row = {
+        "demo_id": demo_id,
+        "individual": individual,
+        "object_type": object_type,
+        **dict(zip("xyz", pose.p.tolist(), strict=True)),
+        **dict(zip(("qx", "qy", "qz", "qw"), pose.q.tolist(), strict=True)),
+        "has_orientation": True,
+        "fit_rms_mm": pose.report["rms_mm_median"],
+        "n_markers": int(seen.sum()),
+        "n_frames": pose.report["frames_used"],
+    }
+    return row, pose.report
 
 
 def _gap_lengths(valid: np.ndarray) -> list[int]:
