@@ -124,7 +124,8 @@ def summary(table: pd.DataFrame, report: dict[str, Any]) -> list[str]:
     for scene, rows in table.groupby("demo_id", sort=False):
         fits = report[str(scene)]["objects"]
         objects = ", ".join(
-            f"{inst} {fits[inst]['frames_used']} frames, {fits[inst]['rms_mm_median']:.1f} mm"
+            f"{inst} {fits[inst]['frames_used']} frames (fit RMS {fits[inst]['rms_mm_median']:.1f} "
+            "mm)"
             for inst in rows["individual"]
         )
         lines.append(f"scenes: {scene} ({rows['task'].iloc[0]}): {objects}")
