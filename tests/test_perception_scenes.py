@@ -174,3 +174,24 @@ def test_an_object_no_frame_fits_is_named_and_nothing_is_written(
     assert run([str(scenes), str(out)]) == 1
     assert capsys.readouterr().err.startswith(f"{PROG}: error: 2 object(s) without a pose:\n")
     assert not out.exists()
+
+
+def test_the_first_frames_of_the_whole_recordings_are_their_scenes(
+    small_lab: Any, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """--first-frames: the start of each demonstration's video (before the gripper comes near
+    in every demo of the small lab: 12 frames) gives the untouched scene's poses, where the
+    whole videos give blends of where carried objects were."""
+    n = min(before_reach(small_lab.truth, d.demo_id) for d in read_session(small_lab.raw).demos)
+    assert n >= 3, "the small lab should leave its scenes untouched for a few frames"
+    out = tmp_path / "request.csv"
+    assert run([str(small_lab.raw), str(out), "--first-frames", str(n)]) == 0
+    assert "warning" not in capsys.readouterr().err
+    objects, _ = read_request(out)
+    errors = qc.object_errors(
+        objects, pd.read_parquet(small_lab.truth / "objects.parquet"), small_lab.up_axis
+    )
+    assert errors["pos_mm"].median() < 2.5 and errors["pos_mm"].quantile(0.95) < 9.0
+    assert errors["yaw_deg"].median() < 1.0 and errors["yaw_deg"].quantile(0.95) < 6.0
+    assert run([str(small_lab.raw), str(out)]) == 0
+    assert "moved during the recording" in capsys.readouterr().err

@@ -1,7 +1,7 @@
 """New scenes from the stereo camera: the objects' initial poses as the request table that
 `python -m tptraj.predict` reads, with no pose typed by hand.
 
-    python -m tptraj.perception.scenes SCENES OUT [--session DIR]
+    python -m tptraj.perception.scenes SCENES OUT [--session DIR] [--first-frames N]
 
 SCENES is laid out like a recordings folder (docs/architecture.md §3) without the tracker
 exports: `demos.csv` (one row per scene: its name as demo_id, its task, its individuals) and
@@ -11,7 +11,9 @@ before anyone touches it. The session files (calibration, camera_to_world, templ
 `session/`. The DLC files are read and triangulated as the triangulate stage does, and each
 object's template fitted per frame as fit_poses does, with the params of ./params.yaml (their
 defaults where there is none); with no gripper in view, every frame that fits is used, outliers
-dropped. OUT (.csv or .parquet) gets one `schemas.requests.SceneRequestRow` per object.
+dropped. `--first-frames N` uses the first N camera frames only: the start of a demonstration's
+video, before the gripper comes near, is a scene too. OUT (.csv or .parquet) gets one
+`schemas.requests.SceneRequestRow` per object.
 
 An object whose frames' positions spread more than MOVED_SPREAD_MM (it moved while recorded)
 is warned of. Every object that no frame fits is listed (scene, object, frames rejected by
@@ -33,7 +35,7 @@ from schemas.params.base import PathsParams
 from schemas.params.perception import FitPosesParams, TriangulateParams
 from schemas.requests import SceneRequestRow
 from tptraj import io
-from tptraj.cli import run_command
+from tptraj.cli import positive_int, run_command
 from tptraj.perception.session import (
     Session,
     read_session,
@@ -55,16 +57,23 @@ class SceneFitError(ValueError):
 
 
 def scene_requests(
-    scenes: str | Path, lab: Session, triangulate: TriangulateParams, fit_poses: FitPosesParams
+    scenes: str | Path,
+    lab: Session,
+    triangulate: TriangulateParams,
+    fit_poses: FitPosesParams,
+    first_frames: int | None = None,
 ) -> tuple[pd.DataFrame, dict[str, Any]]:
     """The SceneRequestRow table (world mm) of every scene of `lab` (`read_session(scenes,
-    session folder)`), and per scene the triangulation's and each object's fit report. Raises
-    SceneFitError listing every object without an accepted fit."""
+    session folder)`) from its first `first_frames` camera frames (None: all), and per scene the
+    triangulation's and each object's fit report. Raises SceneFitError listing every object
+    without an accepted fit."""
     pairs = {
         d.demo_id: read_stereo_pair(scenes, d, lab.calibration, triangulate, lab.templates)
         for d in lab.demos
     }
     markers, triangulated = triangulate_demos(pairs, lab.calibration, triangulate)
+    if first_frames is not None:
+        markers = markers[markers["frame"] < first_frames]
     by_scene = dict(tuple(markers.groupby("demo_id", sort=False)))
     rows, failed, report = [], [], {}
     for scene in lab.demos:
@@ -141,6 +150,12 @@ def main(argv: list[str]) -> int:
     parser.add_argument("scenes", type=Path, help="demos.csv and <scene>/left.csv, right.csv")
     parser.add_argument("out", type=Path, help="the request table (.csv or .parquet)")
     parser.add_argument("--session", type=Path, help="the session files (see above)")
+    parser.add_argument(
+        "--first-frames",
+        type=positive_int,
+        metavar="N",
+        help="fit the first N camera frames only (a scene before the gripper comes near)",
+    )
     args = parser.parse_args(argv)
     if not args.scenes.is_dir():
         raise FileNotFoundError(
@@ -154,6 +169,7 @@ def main(argv: list[str]) -> int:
         lab,
         io.load_params_or_defaults("triangulate", TriangulateParams),
         io.load_params_or_defaults("fit_poses", FitPosesParams),
+        args.first_frames,
     )
     io.write_user_table(table, SceneRequestRow, args.out)
     for line in summary(table, report):
