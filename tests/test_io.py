@@ -8,6 +8,7 @@ import re
 import stat
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -130,6 +131,31 @@ def test_atomic_writes_get_the_permissions_a_plain_open_would(tmp_path: Path, mo
     finally:
         set_umask(old)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["existing.json", "new.json"]
+
+
+def test_a_writer_that_replaces_the_temporary_file_still_leaves_the_mode_of_open(
+    tmp_path: Path,
+) -> None:
+    """safetensors' save_file (the models' weights and checkpoints) writes its own 0o600 file
+    over the temporary one; the artifact gets the mode a plain open(path, "w") gives."""
+    from safetensors.numpy import save_file
+
+    set_umask = os.umask
+    old = set_umask(0o022)
+    try:
+        plain = tmp_path / "plain"
+        plain.write_bytes(b"")
+        target = tmp_path / "weights.safetensors"
+        with io.atomic_path(target, ".safetensors") as tmp:
+            save_file({"w": np.zeros(3)}, str(tmp))
+            assert stat.S_IMODE(tmp.stat().st_mode) == 0o600, "the writer this test is about"
+        assert stat.S_IMODE(target.stat().st_mode) == stat.S_IMODE(plain.stat().st_mode) == 0o644
+        target.chmod(0o640)
+        with io.atomic_path(target, ".safetensors") as tmp:
+            save_file({"w": np.ones(3)}, str(tmp))
+        assert stat.S_IMODE(target.stat().st_mode) == 0o640
+    finally:
+        set_umask(old)
 
 
 def test_atomic_write_picks_another_temporary_name_when_one_is_taken(

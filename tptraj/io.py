@@ -105,7 +105,9 @@ def atomic_path(path: PathLike, suffix: str = "") -> Iterator[Path]:
 
     The result gets the permissions `open(path, "w")` would leave: an existing file's
     read/write/execute bits (not its set-id bits, which the kernel clears when a non-root
-    process writes a file), else those of a new file (0o666 less the umask).
+    process writes a file), else those of a new file (0o666 less the umask), also when the
+    block's writer replaces the temporary file with its own (safetensors' `save_file` leaves
+    a 0o600 file).
     """
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
@@ -114,10 +116,10 @@ def atomic_path(path: PathLike, suffix: str = "") -> Iterator[Path]:
     except FileNotFoundError:
         existing_mode = None
     tmp = _create_beside(target, suffix)
+    new_file_mode = tmp.stat().st_mode & 0o777  # what the kernel gave a file opened for "w"
     try:
         yield tmp
-        if existing_mode is not None:
-            os.chmod(tmp, existing_mode)
+        os.chmod(tmp, new_file_mode if existing_mode is None else existing_mode)
         os.replace(tmp, target)
     finally:
         if tmp.exists():
