@@ -176,6 +176,32 @@ def test_an_object_no_frame_fits_is_named_and_nothing_is_written(
     assert not out.exists()
 
 
+def test_first_frames_are_the_videos_cut_there(small_lab: Any, tmp_path: Path) -> None:
+    """scene_requests(first_frames=N) on the whole recordings gives to the last bit what the DLC
+    files cut after N frames give, triangulation report included (but the DLC entries read as
+    missing, counted over the whole files): the later frames are not read, so the continuity
+    check does not judge frame N - 1 against frame N."""
+    lab = read_session(small_lab.raw)
+    n = min(before_reach(small_lab.truth, d.demo_id) for d in lab.demos)
+    cut = tmp_path / "cut"
+    shutil.copytree(small_lab.raw / "session", cut / "session")
+    shutil.copy(small_lab.raw / "demos.csv", cut / "demos.csv")
+    for demo in lab.demos:
+        (cut / demo.demo_id).mkdir()
+        for view in ("left.csv", "right.csv"):
+            first_rows(small_lab.raw / demo.demo_id / view, n, cut / demo.demo_id / view)
+    params = TriangulateParams(), FitPosesParams()
+    table, report = scene_requests(small_lab.raw, lab, *params, first_frames=n)
+    expected, expected_report = scene_requests(cut, read_session(cut), *params)
+    pd.testing.assert_frame_equal(table, expected)
+    for scene in (d.demo_id for d in lab.demos):
+        got, want = report[scene]["triangulated"], expected_report[scene]["triangulated"]
+        assert got["frames"] == n
+        del got["normalised_missing"], want["normalised_missing"]
+        assert got == want
+        assert report[scene]["objects"] == expected_report[scene]["objects"]
+
+
 def test_the_first_frames_of_the_whole_recordings_are_their_scenes(
     small_lab: Any, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

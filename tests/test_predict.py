@@ -18,10 +18,10 @@ from tests.test_plots import assert_legible
 from tests.test_train_stage import make_project
 from tptraj import io
 from tptraj.data import POSE, DemoSet, read_stats
-from tptraj.geometry import axis_vector
+from tptraj.geometry import axis_vector, quat_about_axis, quat_angle
 from tptraj.models.protocol import load_model
 from tptraj.plots import TOP_VIEW, request_figure
-from tptraj.predict import MAX_PLOTTED, run
+from tptraj.predict import MAX_PLOTTED, QUAT, resample_at_rate, run
 from tptraj.predict import main as predict
 
 COLUMNS = ["demo_id", "task", "individual", "object_type", "x", "y", "z"]
@@ -279,6 +279,86 @@ def test_steps_per_task(project: DemoSet) -> None:
     given = [arg for t in tasks for arg in ("--steps", f"{t}={lengths[t]}")]
     predict(["models/ridge", "request.csv", "all.csv", *given])
     pd.testing.assert_frame_equal(io.read_user_table("all.csv", TrajectoryRow), default)
+
+
+def circling(rate_hz: float, n_steps: int, demo_id: str = "circle") -> pd.DataFrame:
+    """A model's trajectory table of a known continuous motion sampled at `rate_hz`: positions
+    on a helix (mm) and a constant-rate turn about z, its quaternions with qw < 0 (a table's
+    sign is its model's choice)."""
+    t = np.arange(n_steps) / rate_hz
+    q = -quat_about_axis(np.array([0.0, 0.0, 1.0]), HELIX_TURN_RAD_S * t)
+    table = pd.DataFrame(np.column_stack([t, helix(t), q]), columns=["t", *POSE])
+    table.insert(0, "step", np.arange(n_steps))
+    table.insert(0, "demo_id", demo_id)
+    return table
+
+
+HELIX_TURN_RAD_S = 0.7
+
+
+def helix(t: np.ndarray) -> np.ndarray:
+    """(N, 3) mm at the times t (N,) s: 100 mm radius at 1 rad/s, rising 10 mm/s."""
+    return np.column_stack([100 * np.cos(t), 100 * np.sin(t), 10 * t])
+
+
+def test_rate_resamples_through_the_models_steps_to_the_true_motion() -> None:
+    """--rate on a known motion sampled at the lab's 12.5 Hz (its measured rate's float noise
+    included): the 100 Hz ticks are uniform, start at the first step and end on the last pose at
+    the first tick at or after it; they pass through every step, lie within 0.5 µm and 1e-4° of
+    the true motion (straight lines would be 80 µm off), and keep the velocity continuous."""
+    model_rate = 1 / 0.0800000000001
+    steps = circling(model_rate, 159)
+    got = resample_at_rate(steps, 100.0)
+    assert list(got.columns) == list(TrajectoryRow.model_fields)
+    t = got["t"].to_numpy()
+    assert len(got) == 1265 and t[-1] == pytest.approx(12.64) and t[0] == 0.0
+    np.testing.assert_array_equal(got["step"], np.arange(1265))
+    np.testing.assert_allclose(np.diff(t), 0.01, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(got[POSE].iloc[-1], steps[POSE].iloc[-1], rtol=0, atol=1e-9)
+    on_steps = got.iloc[::8]  # every 8th 100 Hz tick is a 12.5 Hz step
+    assert len(on_steps) == len(steps)
+    np.testing.assert_allclose(on_steps[POSE], steps[POSE], rtol=0, atol=1e-6)
+    truth = helix(t)
+    assert np.abs(got[["x", "y", "z"]].to_numpy() - truth).max() < 5e-4
+    turn = quat_about_axis(np.array([0.0, 0.0, 1.0]), HELIX_TURN_RAD_S * t)
+    assert np.degrees(quat_angle(got[QUAT].to_numpy(), turn)).max() < 1e-4
+    q = got[QUAT].to_numpy()
+    assert (np.sum(q[1:] * q[:-1], axis=1) > 0).all() and q[0, 3] < 0, "the model's signs"
+
+    # the velocity's change per tick: the helix's 100 mm/s² turn it by 1 mm/s, and no step of
+    # the model makes it jump, as straight lines between the steps do (by 8 mm/s)
+    def velocity_change(position: np.ndarray) -> float:
+        return float(np.linalg.norm(np.diff(position, n=2, axis=0), axis=1).max() / 0.01)
+
+    linear = np.column_stack([np.interp(t, steps["t"], steps[c]) for c in ("x", "y", "z")])
+    assert np.abs(linear - truth).max() > 0.05
+    assert velocity_change(got[["x", "y", "z"]].to_numpy()) < 1.1
+    assert velocity_change(linear) > 7
+
+
+def test_rate_keeps_each_scene_and_refuses_what_cannot_be_resampled() -> None:
+    two = pd.concat([circling(12.5, 5, "a"), circling(12.5, 1, "b")], ignore_index=True)
+    got = resample_at_rate(two, 25.0)
+    assert got.groupby("demo_id", sort=False).size().to_dict() == {"a": 9, "b": 1}
+    np.testing.assert_allclose(got[POSE].iloc[-1], two[POSE].iloc[-1])
+    stalled = circling(12.5, 4, "stalled")
+    stalled["t"] = stalled["t"].where(stalled["step"] != 2, stalled["t"][1])
+    with pytest.raises(ValueError, match=r"scene 'stalled': expected times that increase"):
+        resample_at_rate(stalled, 100.0)
+
+
+def test_rate_flag_writes_the_resampled_prediction(project: DemoSet) -> None:
+    request_table(project).to_csv("request.csv", index=False)
+    predict(["models/ridge", "request.csv", "steps.csv"])
+    predict(["models/ridge", "request.csv", "ticks.csv", "--rate", "50"])
+    steps = io.read_user_table("steps.csv", TrajectoryRow)
+    ticks = io.read_user_table("ticks.csv", TrajectoryRow)
+    pd.testing.assert_frame_equal(ticks, resample_at_rate(steps, 50.0), check_exact=False)
+    assert ticks["demo_id"].unique().tolist() == steps["demo_id"].unique().tolist()
+    for bad in ("0", "-5", "nan", "inf", "fast"):
+        with pytest.raises(SystemExit):
+            predict(["models/ridge", "request.csv", "bad.csv", "--rate", bad])
+    assert not Path("bad.csv").exists()
 
 
 def test_bad_requests_name_the_file_row_and_column_and_write_nothing(project: DemoSet) -> None:

@@ -7,6 +7,8 @@ import argparse
 import sys
 from collections.abc import Callable
 
+import numpy as np
+
 # what a malformed or missing input raises (each message names the file, row and column);
 # anything else is a bug, and keeps its traceback
 INPUT_ERRORS = (ValueError, KeyError, FileNotFoundError)
@@ -37,4 +39,15 @@ def positive_int(text: str) -> int:
         raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
     if value < 1:
         raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {value}")
+    return value
+
+
+def positive_float(text: str) -> float:
+    """argparse `type=` for a rate or a length: a finite number > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}") from None
+    if not np.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
     return value

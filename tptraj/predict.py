@@ -1,6 +1,7 @@
 """Predict the gripper's trajectory for new arrangements of objects with a trained model.
 
-    python -m tptraj.predict MODEL_DIR SCENES OUT [--steps N | --steps TASK=N ...]
+    python -m tptraj.predict MODEL_DIR SCENES OUT [--steps N | --steps TASK=N ...] [--rate HZ]
+                             [--plot FIGURE]
 
 MODEL_DIR is a model as `train@<key>` saved it (`models/<key>/`; any method). SCENES is a CSV
 or Parquet table of the new scenes' objects, one row per object (`schemas.requests.
@@ -13,6 +14,10 @@ Each trajectory has its task's length in the training data (`paths.normalised` o
 ./params.yaml, so run it from the project root): the DTW-aligned length every method was fitted
 to, which the frame-based methods require. `--steps N` sets every task's length instead, and
 `--steps TASK=N` (repeatable) one task's, the others keeping N or their training length.
+
+`--rate HZ` resamples each predicted trajectory at a controller's rate (`resample_at_rate`:
+splines through the model's steps, ending on the last pose), where `--steps` asks the model for
+another number of steps.
 
 `--plot FIGURE` (.png, .svg or .pdf) also draws the first MAX_PLOTTED scenes' predictions
 over the training demos of their task (`tptraj.plots.request_figure`), to look at before a robot
@@ -31,6 +36,8 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from scipy.interpolate import CubicSpline
+from scipy.spatial.transform import Rotation, RotationSpline
 
 from schemas.contract import (
     QUAT_COLUMNS,
@@ -43,9 +50,9 @@ from schemas.demos import IndexRow, SceneRow, TrajectoryRow
 from schemas.params.base import PathsParams, SceneParams
 from schemas.requests import QUAT_TOLERANCE, SceneRequestRow
 from tptraj import io
-from tptraj.cli import positive_int, run_command
-from tptraj.data import DemoSet, read_stats
-from tptraj.geometry import quat_normalise
+from tptraj.cli import positive_float, positive_int, run_command
+from tptraj.data import POSE, DemoSet, read_stats
+from tptraj.geometry import quat_hemisphere_of, quat_normalise
 from tptraj.models.frames import task_n_steps
 from tptraj.models.protocol import load_model
 from tptraj.plots import request_figure
@@ -317,6 +324,53 @@ def requested_lengths(
     return {**training(), **given} if len(given) < len(tasks) else given
 
 
+# a tick within this fraction of a tick of the last step is that step: the models' times are
+# step / rate with the float noise of a measured rate (12.640000000000011 s)
+TICK_TOLERANCE = 1e-6
+
+
+def resample_at_rate(predicted: pd.DataFrame, rate_hz: float) -> pd.DataFrame:
+    """`predicted` (TrajectoryRow rows, each demo's `t` strictly increasing) at a controller's
+    rate: each demo at the times t0 + j / rate_hz, from its first step's t0 to the first tick
+    at or after its last step, which gets the last step's pose (a fixed-rate controller ends on
+    the predicted end pose, at most one tick late).
+
+    Positions follow a cubic spline through the steps (not-a-knot, as `fill_gaps` fills a
+    tracker gap) and rotations scipy's RotationSpline: both pass through every step with
+    continuous velocity and acceleration, where straight lines and a slerp per step would make
+    a robot's velocity jump at every step of the model (12.5 Hz on the lab). Between steps this
+    is an interpolation; `--steps` asks the model itself for another length."""
+    out = []
+    for demo_id, steps in predicted.groupby("demo_id", sort=False):
+        steps = steps.sort_values("step")
+        t = steps["t"].to_numpy(np.float64)
+        if len(t) > 1 and not (np.diff(t) > 0).all():
+            bad = int(np.flatnonzero(np.diff(t) <= 0)[0]) + 1
+            raise ValueError(
+                f"--rate: scene {demo_id!r}: expected times that increase with the step, got "
+                f"t = {t[bad - 1]!r} then {t[bad]!r} at step {bad}"
+            )
+        pose = steps[POSE].to_numpy(np.float64)
+        n_ticks = int(np.ceil((t[-1] - t[0]) * rate_hz - TICK_TOLERANCE)) + 1
+        tick_t = t[0] + np.arange(n_ticks) / rate_hz
+        at = np.minimum(tick_t, t[-1])
+        if len(t) == 1:
+            p, q = np.repeat(pose[:, :3], n_ticks, axis=0), np.repeat(pose[:, 3:], n_ticks, axis=0)
+        else:
+            p = CubicSpline(t, pose[:, :3], axis=0)(at)
+            q = RotationSpline(t, Rotation.from_quat(pose[:, 3:]))(at).as_quat()
+            # the model's sign at the step before each tick, so the table stays sign-continuous
+            before = np.clip(np.searchsorted(t, at, side="right") - 1, 0, len(t) - 1)
+            q = quat_hemisphere_of(q, pose[before, 3:])
+            p[-1], q[-1] = pose[-1, :3], pose[-1, 3:]  # the end pose itself, not ~1e-9 from it
+        table = pd.DataFrame(np.column_stack([tick_t, p, q]), columns=["t", *POSE])
+        table.insert(0, "step", np.arange(n_ticks))
+        table.insert(0, "demo_id", demo_id)
+        out.append(table)
+    table = pd.concat(out, ignore_index=True)[list(TrajectoryRow.model_fields)]
+    return table.astype({"demo_id": predicted["demo_id"].dtype})
+
+
 def figure_path(text: str) -> Path:
     """argparse `type=` for --plot: a path whose suffix is a figure format."""
     path = Path(text)
@@ -372,6 +426,12 @@ def main(argv: list[str]) -> None:
         help="trajectory length in steps, of every task (N) or of one (TASK=N, repeatable)",
     )
     parser.add_argument(
+        "--rate",
+        type=positive_float,
+        metavar="HZ",
+        help="resample each trajectory at HZ (a controller's rate), by splines through the steps",
+    )
+    parser.add_argument(
         "--plot",
         type=figure_path,
         metavar="FIGURE",
@@ -408,8 +468,11 @@ def main(argv: list[str]) -> None:
         for warning in far_from_training(objects, training[0], str(args.scenes), row_name):
             print(f"{PROG}: warning: {warning}", file=sys.stderr)
     predicted = model.predict(request)
+    if args.rate is not None:
+        predicted = resample_at_rate(predicted, args.rate)
     io.write_user_table(predicted, TrajectoryRow, args.out)
-    print(f"predict: {len(request)} scene(s) with {args.model_dir} -> {args.out}")
+    at = "" if args.rate is None else f" at {args.rate:g} Hz"
+    print(f"predict: {len(request)} scene(s) with {args.model_dir}{at} -> {args.out}")
     if args.plot is not None:
         drawn = plot_request(args.plot, predicted, request, training[0] if training else None)
         print(f"predict: {drawn}")

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -36,8 +37,10 @@ from schemas.params.perception import FitPosesParams, TriangulateParams
 from schemas.requests import SceneRequestRow
 from tptraj import io
 from tptraj.cli import positive_int, run_command
+from tptraj.perception.dlc import DlcTable
 from tptraj.perception.session import (
     Session,
+    StereoPair,
     read_session,
     read_stereo_pair,
     scene_row,
@@ -71,9 +74,9 @@ def scene_requests(
         d.demo_id: read_stereo_pair(scenes, d, lab.calibration, triangulate, lab.templates)
         for d in lab.demos
     }
-    markers, triangulated = triangulate_demos(pairs, lab.calibration, triangulate)
     if first_frames is not None:
-        markers = markers[markers["frame"] < first_frames]
+        pairs = {scene: first_frames_of(pair, first_frames) for scene, pair in pairs.items()}
+    markers, triangulated = triangulate_demos(pairs, lab.calibration, triangulate)
     by_scene = dict(tuple(markers.groupby("demo_id", sort=False)))
     rows, failed, report = [], [], {}
     for scene in lab.demos:
@@ -98,6 +101,21 @@ def scene_requests(
     if failed:
         raise SceneFitError("\n  ".join([f"{len(failed)} object(s) without a pose:", *failed]))
     return pd.DataFrame(rows)[list(SceneRequestRow.model_fields)], report
+
+
+def first_frames_of(pair: StereoPair, n_frames: int) -> StereoPair:
+    """Both views' camera frames before frame `n_frames`: what the videos cut there give, so
+    that the triangulation's continuity check of the last frame kept does not see the next one
+    (where a hand may already move the object). The counts of DLC entries read as missing
+    (`DlcTable.normalised`) stay the whole files'."""
+
+    def cut(view: DlcTable) -> DlcTable:
+        keep = view.frames < n_frames
+        return replace(
+            view, frames=view.frames[keep], xy=view.xy[keep], likelihood=view.likelihood[keep]
+        )
+
+    return replace(pair, left=cut(pair.left), right=cut(pair.right))
 
 
 def moved_objects(report: dict[str, Any], scenes: str | Path) -> list[str]:
