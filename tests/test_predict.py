@@ -21,7 +21,15 @@ from tptraj.data import POSE, DemoSet, read_stats
 from tptraj.geometry import axis_vector, quat_about_axis, quat_angle
 from tptraj.models.protocol import load_model
 from tptraj.plots import TOP_VIEW, request_figure
-from tptraj.predict import MAX_PLOTTED, QUAT, resample_at_rate, run
+from tptraj.predict import (
+    MAX_PLOTTED,
+    QUAT,
+    SPEED_FACTOR,
+    faster_than_training,
+    peak_speeds,
+    resample_at_rate,
+    run,
+)
 from tptraj.predict import main as predict
 
 COLUMNS = ["demo_id", "task", "individual", "object_type", "x", "y", "z"]
@@ -361,6 +369,58 @@ def test_rate_flag_writes_the_resampled_prediction(project: DemoSet) -> None:
     assert not Path("bad.csv").exists()
 
 
+def test_peak_speeds_are_the_fastest_step_of_a_known_motion() -> None:
+    """The helix at 100 Hz: 100.5 mm/s (100 mm at 1 rad/s, rising 10 mm/s) and the turn's
+    0.7 rad/s, to the chord's 4e-6; a demo of one step has speeds 0."""
+    table = pd.concat([circling(100.0, 300, "helix"), circling(12.5, 1, "one")])
+    speeds = peak_speeds(table).set_index("demo_id")
+    assert list(speeds.index) == ["helix", "one"]
+    helix_speeds = speeds.loc["helix"].to_dict()
+    assert helix_speeds["mm_per_s"] == pytest.approx(np.hypot(100, 10), rel=1e-5)
+    assert helix_speeds["deg_per_s"] == pytest.approx(np.degrees(0.7), rel=1e-5)
+    assert 0 <= helix_speeds["t_mm"] < 2.99
+    assert speeds.loc["one"].to_numpy().tolist() == [0.0, 0.0, 0.0, 0.0]
+
+
+def test_a_prediction_faster_than_every_demo_is_warned_of(
+    project: DemoSet, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The model's own prediction is not warned of; the same paths run in 1 / SPEED_FACTOR of
+    the time (what too few --steps do) are, once per task and kind of motion, naming the
+    first such scene; slightly slower than that they are not."""
+    request_table(project).to_csv("request.csv", index=False)
+    assert run(["models/ridge", "request.csv", "out.csv"]) == 0
+    assert "warning" not in capsys.readouterr().err
+    predicted = io.read_user_table("out.csv", TrajectoryRow)
+    training = DemoSet.read("data/normalised", read_stats("data/normalised/stats.json"))
+    own = faster_than_training(predicted, project, training, "request.csv")
+    assert own == []
+    train = training.split("train").to_world()
+    assert train.trajectories is not None
+    fastest = peak_speeds(train.trajectories).merge(train.index[["demo_id", "task"]])
+    fastest = fastest.groupby("task")[["mm_per_s", "deg_per_s"]].max()
+    asked = peak_speeds(predicted).merge(project.index[["demo_id", "task"]]).set_index("task")
+    # the time factor that takes one scene of each task just past the limit
+    ratio = asked[["mm_per_s", "deg_per_s"]] / fastest.reindex(asked.index)
+    factor = SPEED_FACTOR / float(ratio.to_numpy().max())
+    just_under = faster_than_training(
+        predicted.assign(t=predicted["t"] * factor * 1.001), project, training, "request.csv"
+    )
+    assert just_under == []
+    rushed = faster_than_training(
+        predicted.assign(t=predicted["t"] * factor / 100), project, training, "request.csv"
+    )
+    tasks = sorted(project.index["task"].unique())
+    assert len(rushed) == 2 * len(tasks)
+    first = project.index.loc[project.index["task"] == tasks[0], "demo_id"]
+    assert rushed[0].startswith(
+        f"request.csv: the predicted gripper of {len(first)} of the {len(first)} scenes of "
+        f"task '{tasks[0]}' translates faster than 1.5 times the fastest training demo, "
+        f"e.g. scene '{first.iloc[0]}': "
+    )
+    assert " turns faster than 1.5 times " in rushed[1] and " °/s at t = " in rushed[1]
+
+
 def test_bad_requests_name_the_file_row_and_column_and_write_nothing(project: DemoSet) -> None:
     table = request_table(project)
     cases = {
@@ -455,7 +515,8 @@ def test_a_request_far_outside_the_training_scenes_is_warned_of(
     assert "warning" not in capsys.readouterr().err
     table.assign(**{c: table[c] / 1000 for c in ("x", "y", "z")}).to_csv("metres.csv", index=False)
     assert run(["models/ridge", "metres.csv", "out_m.csv"]) == 0
-    warnings = capsys.readouterr().err.splitlines()
+    # the extrapolated paths may also move faster than any demo: faster_than_training's own
+    warnings = [w for w in capsys.readouterr().err.splitlines() if " objects of task " in w]
     tasks = sorted(table["task"].unique())
     assert len(warnings) == len(tasks)
     first = table.index[table["task"] == tasks[0]][0]

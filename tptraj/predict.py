@@ -24,7 +24,9 @@ over the training demos of their task (`tptraj.plots.request_figure`), to look a
 runs them.
 
 A refused request is reported in one line on stderr (exit status 1). Objects far outside the
-training scenes (`far_from_training`: a table in metres) are predicted, with a warning.
+training scenes (`far_from_training`: a table in metres) are predicted, with a warning, and so
+are trajectories faster than any training demo (`faster_than_training`: a short --steps, or a
+model's orientation flipping between two steps).
 """
 
 from __future__ import annotations
@@ -52,7 +54,7 @@ from schemas.requests import QUAT_TOLERANCE, SceneRequestRow
 from tptraj import io
 from tptraj.cli import positive_float, positive_int, run_command
 from tptraj.data import POSE, DemoSet, read_stats
-from tptraj.geometry import quat_hemisphere_of, quat_normalise
+from tptraj.geometry import quat_angle, quat_hemisphere_of, quat_normalise
 from tptraj.models.frames import task_n_steps
 from tptraj.models.protocol import load_model
 from tptraj.plots import request_figure
@@ -216,13 +218,13 @@ def unit_quaternions(
     return objects.assign(**dict(zip(QUAT, q.T, strict=True)))
 
 
-def training_data_of_project(with_trajectories: bool = False) -> tuple[DemoSet, Path]:
-    """The training data (normalised) of the project in the working directory, and its folder
-    (`paths.normalised` of ./params.yaml)."""
+def training_data_of_project() -> tuple[DemoSet, Path]:
+    """The training data (normalised, with trajectories) of the project in the working
+    directory, and its folder (`paths.normalised` of ./params.yaml)."""
     try:
         normalised = Path(io.load_params("paths", PathsParams).normalised)
         stats = read_stats(normalised / "stats.json")
-        return DemoSet.read(normalised, stats, with_trajectories), normalised
+        return DemoSet.read(normalised, stats), normalised
     except FileNotFoundError as err:
         raise FileNotFoundError(
             f"{err}; without --steps the trajectory lengths come from the training data "
@@ -281,6 +283,77 @@ def far_from_training(
             f"(the farthest training object: {radius:.0f} mm), so the prediction extrapolates "
             "(are the positions world mm?)"
         )
+    return warnings
+
+
+def peak_speeds(trajectories: pd.DataFrame) -> pd.DataFrame:
+    """Each demo's fastest motion from one step to the next: one row per demo of
+    `trajectories` (TrajectoryRow rows, world mm, t in s), in order of appearance, with
+    `mm_per_s` and `deg_per_s` (the gripper's translation and rotation speeds) and `t_mm`,
+    `t_deg`, the times of the steps where those start. A demo of one step has speeds 0."""
+    rows = []
+    for demo_id, steps in trajectories.groupby("demo_id", sort=False):
+        steps = steps.sort_values("step")
+        t = steps["t"].to_numpy(np.float64)
+        pose = steps[POSE].to_numpy(np.float64)
+        dt = np.diff(t)
+        if not len(dt) or not (dt > 0).all():  # no speed to speak of; --rate names bad times
+            rows.append((demo_id, 0.0, t[0], 0.0, t[0]))
+            continue
+        linear = np.linalg.norm(np.diff(pose[:, :3], axis=0), axis=1) / dt
+        angular = np.degrees(quat_angle(pose[:-1, 3:], pose[1:, 3:])) / dt
+        k, j = int(np.argmax(linear)), int(np.argmax(angular))
+        rows.append((demo_id, float(linear[k]), t[k], float(angular[j]), t[j]))
+    return pd.DataFrame(rows, columns=["demo_id", "mm_per_s", "t_mm", "deg_per_s", "t_deg"])
+
+
+# A check that the robot is not asked for a motion its demonstrators never made (a short
+# --steps, a model gone wrong on an unusual scene), not a speed limit: the robot's own limits
+# are its controller's. SPEED_FACTOR's measurement is in docs/architecture.md (predict): the
+# synthetic lab's true held-out demos reach 0.96 of the fastest train demo, the models'
+# predictions 1.49, except four orientation flips and swings of 80°-176° (2 to 11 times it).
+SPEED_FACTOR = 1.5
+
+
+def faster_than_training(
+    predicted: pd.DataFrame, request: DemoSet, training: DemoSet, source: str
+) -> list[str]:
+    """One warning per task and kind of motion (translation, rotation) for the scenes of
+    `request` whose prediction (TrajectoryRow rows, world mm) moves faster, somewhere, than
+    SPEED_FACTOR times the fastest of the task's recorded training demos (the project's
+    demos, train split, with trajectories; normalised or world mm) at the model's own steps.
+    Rotation is compared with the demos that have orientations only."""
+    train = training.split("train").to_world()
+    train = train.select(train.recorded_ids)
+    assert train.trajectories is not None, "faster_than_training: training without trajectories"
+    seen = peak_speeds(train.trajectories).set_index("demo_id")
+    asked = peak_speeds(predicted).set_index("demo_id")
+    warnings = []
+    for task in sorted(request.index["task"].unique()):
+        demos = train.index.loc[train.index["task"] == task]
+        scenes = request.index.loc[request.index["task"] == task, "demo_id"]
+        kinds = [("mm_per_s", "t_mm", "mm/s", demos["demo_id"])]
+        kinds.append(("deg_per_s", "t_deg", "°/s", demos.loc[demos["has_orientation"], "demo_id"]))
+        for column, at, unit, ids in kinds:
+            if not len(ids):  # no train demo (request_demos names the task) or none oriented
+                continue
+            fastest = seen.loc[ids, column].to_numpy(np.float64)
+            limit = SPEED_FACTOR * float(fastest.max())
+            speeds = asked.loc[scenes, column].to_numpy(np.float64)
+            fast = np.flatnonzero(speeds > limit)
+            if not len(fast):
+                continue
+            first = int(fast[0])
+            when = float(asked.loc[scenes, at].to_numpy(np.float64)[first])
+            what = "translates" if unit == "mm/s" else "turns"
+            warnings.append(
+                f"{source}: the predicted gripper of {len(fast)} of the {len(scenes)} scenes of "
+                f"task {task!r} {what} faster than {SPEED_FACTOR:g} times the fastest training "
+                f"demo, e.g. scene {str(scenes.iloc[first])!r}: {speeds[first]:.0f} {unit} at "
+                f"t = {when:.2f} s (the fastest training demo, "
+                f"{str(ids.iloc[int(fastest.argmax())])!r}: {fastest.max():.0f} {unit}); look "
+                "at it (--plot) before a robot runs it"
+            )
     return warnings
 
 
@@ -448,7 +521,7 @@ def main(argv: list[str]) -> None:
     training: tuple[DemoSet, Path] | None = None
     missing: FileNotFoundError | None = None
     try:
-        training = training_data_of_project(with_trajectories=args.plot is not None)
+        training = training_data_of_project()
     except FileNotFoundError as err:  # needed only for the lengths --steps does not give
         missing = err
     objects, row_name = read_request(
@@ -468,6 +541,9 @@ def main(argv: list[str]) -> None:
         for warning in far_from_training(objects, training[0], str(args.scenes), row_name):
             print(f"{PROG}: warning: {warning}", file=sys.stderr)
     predicted = model.predict(request)
+    if training is not None:
+        for warning in faster_than_training(predicted, request, training[0], str(args.scenes)):
+            print(f"{PROG}: warning: {warning}", file=sys.stderr)
     if args.rate is not None:
         predicted = resample_at_rate(predicted, args.rate)
     io.write_user_table(predicted, TrajectoryRow, args.out)
