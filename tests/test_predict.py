@@ -419,6 +419,14 @@ def test_a_prediction_faster_than_every_demo_is_warned_of(
         f"e.g. scene '{first.iloc[0]}': "
     )
     assert " turns faster than 1.5 times " in rushed[1] and " °/s at t = " in rushed[1]
+    # a task whose train demos have no orientation has no rotation to compare with
+    unoriented = training.index.assign(has_orientation=training.index["task"] != tasks[0])
+    training = DemoSet(unoriented, training.scenes, training.trajectories, training.stats)
+    rushed = faster_than_training(
+        predicted.assign(t=predicted["t"] * factor / 100), project, training, "request.csv"
+    )
+    assert len(rushed) == 2 * len(tasks) - 1 and " translates " in rushed[0]
+    assert not any(f"task '{tasks[0]}' turns" in w for w in rushed)
 
 
 def test_bad_requests_name_the_file_row_and_column_and_write_nothing(project: DemoSet) -> None:
