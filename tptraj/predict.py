@@ -290,14 +290,15 @@ def peak_speeds(trajectories: pd.DataFrame) -> pd.DataFrame:
     """Each demo's fastest motion from one step to the next: one row per demo of
     `trajectories` (TrajectoryRow rows, world mm, t in s), in order of appearance, with
     `mm_per_s` and `deg_per_s` (the gripper's translation and rotation speeds) and `t_mm`,
-    `t_deg`, the times of the steps where those start. A demo of one step has speeds 0."""
+    `t_deg`, the times of the steps where those start. A demo of one step, or whose t does
+    not increase, has speeds 0 (no speed to speak of: `resample_at_rate` names such times)."""
     rows = []
     for demo_id, steps in trajectories.groupby("demo_id", sort=False):
         steps = steps.sort_values("step")
         t = steps["t"].to_numpy(np.float64)
         pose = steps[POSE].to_numpy(np.float64)
         dt = np.diff(t)
-        if not len(dt) or not (dt > 0).all():  # no speed to speak of; --rate names bad times
+        if not len(dt) or not (dt > 0).all():
             rows.append((demo_id, 0.0, t[0], 0.0, t[0]))
             continue
         linear = np.linalg.norm(np.diff(pose[:, :3], axis=0), axis=1) / dt
