@@ -26,7 +26,7 @@ from tptraj.predict import (
     QUAT,
     SPEED_FACTOR,
     faster_than_training,
-    peak_speeds,
+    largest_steps,
     resample_at_rate,
     run,
 )
@@ -369,62 +369,74 @@ def test_rate_flag_writes_the_resampled_prediction(project: DemoSet) -> None:
     assert not Path("bad.csv").exists()
 
 
-def test_peak_speeds_are_the_fastest_step_of_a_known_motion() -> None:
-    """The helix at 100 Hz: 100.5 mm/s (100 mm at 1 rad/s, rising 10 mm/s) and the turn's
-    0.7 rad/s, to the chord's 4e-6; a demo of one step has speeds 0."""
-    table = pd.concat([circling(100.0, 300, "helix"), circling(12.5, 1, "one")])
-    speeds = peak_speeds(table).set_index("demo_id")
-    assert list(speeds.index) == ["helix", "one"]
-    helix_speeds = speeds.loc["helix"].to_dict()
-    assert helix_speeds["mm_per_s"] == pytest.approx(np.hypot(100, 10), rel=1e-5)
-    assert helix_speeds["deg_per_s"] == pytest.approx(np.degrees(0.7), rel=1e-5)
-    assert 0 <= helix_speeds["t_mm"] < 2.99
-    assert speeds.loc["one"].to_numpy().tolist() == [0.0, 0.0, 0.0, 0.0]
+def test_largest_steps_are_each_demos_largest_motion_between_two_steps() -> None:
+    """Steps of 1, 2, 5 and 3 mm turning 0°, 10°, 3° and 4° about z (the table's quaternion
+    signs flipping, which is no turn): 5 mm from step 2, 10° from step 1, whatever the times;
+    a demo of one step has zeros."""
+    moves = np.cumsum([0.0, 1, 2, 5, 3])
+    turns = np.radians(np.cumsum([0.0, 0, 10, 3, 4]))
+    q = quat_about_axis(np.array([0.0, 0.0, 1.0]), turns) * np.array([[1], [-1], [1], [-1], [1]])
+    table = pd.DataFrame(np.column_stack([moves, 0 * moves, 0 * moves, q]), columns=POSE)
+    table.insert(0, "t", [0.0, 0.1, 2.1, 2.2, 3.0])  # a phase-aligned demo's own times
+    table.insert(0, "step", np.arange(5))
+    table.insert(0, "demo_id", "line")
+    both = pd.concat([table.iloc[::-1], circling(12.5, 1, "one")], ignore_index=True)
+    steps = largest_steps(both).set_index("demo_id")
+    assert list(steps.index) == ["line", "one"]
+    line = steps.loc["line"].to_dict()
+    assert line["mm"] == pytest.approx(5.0) and line["step_mm"] == 2
+    assert line["deg"] == pytest.approx(10.0) and line["step_deg"] == 1
+    assert steps.loc["one"].to_numpy().tolist() == [0.0, 0, 0.0, 0]
 
 
 def test_a_prediction_faster_than_every_demo_is_warned_of(
     project: DemoSet, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    """The model's own prediction is not warned of; the same paths run in 1 / SPEED_FACTOR of
-    the time (what too few --steps do) are, once per task and kind of motion, naming the
-    first such scene; slightly slower than that they are not."""
+    """The model's own prediction is not warned of; its paths stretched about their start to
+    just under SPEED_FACTOR times the largest training step are not either, just over it they
+    are, naming the first such scene; every 4th step alone (what too few --steps do: 3 or 4
+    of 12 or 16) is warned of once per task and kind of motion."""
     request_table(project).to_csv("request.csv", index=False)
     assert run(["models/ridge", "request.csv", "out.csv"]) == 0
     assert "warning" not in capsys.readouterr().err
     predicted = io.read_user_table("out.csv", TrajectoryRow)
     training = DemoSet.read("data/normalised", read_stats("data/normalised/stats.json"))
-    own = faster_than_training(predicted, project, training, "request.csv")
-    assert own == []
+    assert faster_than_training(predicted, project, training, "request.csv") == []
     train = training.split("train").to_world()
     assert train.trajectories is not None
-    fastest = peak_speeds(train.trajectories).merge(train.index[["demo_id", "task"]])
-    fastest = fastest.groupby("task")[["mm_per_s", "deg_per_s"]].max()
-    asked = peak_speeds(predicted).merge(project.index[["demo_id", "task"]]).set_index("task")
-    # the time factor that takes one scene of each task just past the limit
-    ratio = asked[["mm_per_s", "deg_per_s"]] / fastest.reindex(asked.index)
-    factor = SPEED_FACTOR / float(ratio.to_numpy().max())
-    just_under = faster_than_training(
-        predicted.assign(t=predicted["t"] * factor * 1.001), project, training, "request.csv"
+    largest = largest_steps(train.trajectories).merge(train.index[["demo_id", "task"]])
+    largest_mm = largest.groupby("task")["mm"].max()
+    asked = largest_steps(predicted).merge(project.index[["demo_id", "task"]])
+    ratio = asked["mm"].to_numpy() / largest_mm[asked["task"]].to_numpy()
+    worst = int(np.argmax(ratio))
+    xyz = ["x", "y", "z"]
+
+    def stretched(factor: float) -> pd.DataFrame:
+        start = predicted.groupby("demo_id")[xyz].transform("first")
+        return predicted.assign(**{c: start[c] + factor * (predicted[c] - start[c]) for c in xyz})
+
+    factor = SPEED_FACTOR / float(ratio[worst])
+    assert faster_than_training(stretched(factor * 0.999), project, training, "f.csv") == []
+    over = faster_than_training(stretched(factor * 1.001), project, training, "f.csv")
+    task, scene = asked["task"][worst], asked["demo_id"][worst]
+    n = int((project.index["task"] == task).sum())
+    assert len(over) == 1 and over[0].startswith(
+        f"f.csv: the predicted gripper of 1 of the {n} scenes of task '{task}' translates "
+        "farther in one step than 1.5 times the largest step of a training demo, e.g. scene "
+        f"'{scene}': {SPEED_FACTOR * 1.001 * largest_mm[task]:.1f} mm from step "
+        f"{asked['step_mm'][worst]}"
     )
-    assert just_under == []
-    rushed = faster_than_training(
-        predicted.assign(t=predicted["t"] * factor / 100), project, training, "request.csv"
-    )
+    assert over[0].endswith("look at it (--plot) before a robot runs it")
+    sparse = predicted[predicted["step"] % 4 == 0].assign(step=lambda p: p["step"] // 4)
+    rushed = faster_than_training(sparse, project, training, "request.csv")
     tasks = sorted(project.index["task"].unique())
     assert len(rushed) == 2 * len(tasks)
-    first = project.index.loc[project.index["task"] == tasks[0], "demo_id"]
-    assert rushed[0].startswith(
-        f"request.csv: the predicted gripper of {len(first)} of the {len(first)} scenes of "
-        f"task '{tasks[0]}' translates faster than 1.5 times the fastest training demo, "
-        f"e.g. scene '{first.iloc[0]}': "
-    )
-    assert " turns faster than 1.5 times " in rushed[1] and " °/s at t = " in rushed[1]
+    assert " translates farther " in rushed[0] and " turns farther " in rushed[1]
+    assert " ° from step " in rushed[1] and " s; the largest training step: " in rushed[1]
     # a task whose train demos have no orientation has no rotation to compare with
     unoriented = training.index.assign(has_orientation=training.index["task"] != tasks[0])
     training = DemoSet(unoriented, training.scenes, training.trajectories, training.stats)
-    rushed = faster_than_training(
-        predicted.assign(t=predicted["t"] * factor / 100), project, training, "request.csv"
-    )
+    rushed = faster_than_training(sparse, project, training, "request.csv")
     assert len(rushed) == 2 * len(tasks) - 1 and " translates " in rushed[0]
     assert not any(f"task '{tasks[0]}' turns" in w for w in rushed)
 

@@ -25,8 +25,8 @@ runs them.
 
 A refused request is reported in one line on stderr (exit status 1). Objects far outside the
 training scenes (`far_from_training`: a table in metres) are predicted, with a warning, and so
-are trajectories faster than any training demo (`faster_than_training`: a short --steps, or a
-model's orientation flipping between two steps).
+are trajectories that move farther in one step than any training demo (`faster_than_training`:
+a short --steps, or a model's orientation flipping between two steps).
 """
 
 from __future__ import annotations
@@ -286,33 +286,32 @@ def far_from_training(
     return warnings
 
 
-def peak_speeds(trajectories: pd.DataFrame) -> pd.DataFrame:
-    """Each demo's fastest motion from one step to the next: one row per demo of
-    `trajectories` (TrajectoryRow rows, world mm, t in s), in order of appearance, with
-    `mm_per_s` and `deg_per_s` (the gripper's translation and rotation speeds) and `t_mm`,
-    `t_deg`, the times of the steps where those start. A demo of one step, or whose t does
-    not increase, has speeds 0 (no speed to speak of: `resample_at_rate` names such times)."""
+def largest_steps(trajectories: pd.DataFrame) -> pd.DataFrame:
+    """Each demo's largest motion from one step to the next: one row per demo of
+    `trajectories` (TrajectoryRow rows, world mm), in order of appearance, with `mm` and `deg`
+    (the gripper's translation and rotation between two consecutive steps) and `step_mm`,
+    `step_deg`, the steps where those start. A demo of one step has zeros."""
     rows = []
     for demo_id, steps in trajectories.groupby("demo_id", sort=False):
-        steps = steps.sort_values("step")
-        t = steps["t"].to_numpy(np.float64)
-        pose = steps[POSE].to_numpy(np.float64)
-        dt = np.diff(t)
-        if not len(dt) or not (dt > 0).all():
-            rows.append((demo_id, 0.0, t[0], 0.0, t[0]))
+        pose = steps.sort_values("step")[POSE].to_numpy(np.float64)
+        if len(pose) < 2:
+            rows.append((demo_id, 0.0, 0, 0.0, 0))
             continue
-        linear = np.linalg.norm(np.diff(pose[:, :3], axis=0), axis=1) / dt
-        angular = np.degrees(quat_angle(pose[:-1, 3:], pose[1:, 3:])) / dt
-        k, j = int(np.argmax(linear)), int(np.argmax(angular))
-        rows.append((demo_id, float(linear[k]), t[k], float(angular[j]), t[j]))
-    return pd.DataFrame(rows, columns=["demo_id", "mm_per_s", "t_mm", "deg_per_s", "t_deg"])
+        moved = np.linalg.norm(np.diff(pose[:, :3], axis=0), axis=1)
+        turned = np.degrees(quat_angle(pose[:-1, 3:], pose[1:, 3:]))
+        k, j = int(np.argmax(moved)), int(np.argmax(turned))
+        rows.append((demo_id, float(moved[k]), k, float(turned[j]), j))
+    return pd.DataFrame(rows, columns=["demo_id", "mm", "step_mm", "deg", "step_deg"])
 
 
 # A check that the robot is not asked for a motion its demonstrators never made (a short
 # --steps, a model gone wrong on an unusual scene), not a speed limit: the robot's own limits
-# are its controller's. SPEED_FACTOR's measurement is in docs/architecture.md (predict): the
-# synthetic lab's true held-out demos reach 0.96 of the fastest train demo, the models'
-# predictions 1.49, except four orientation flips and swings of 80°-176° (2 to 11 times it).
+# are its controller's. It compares steps, not seconds: every model learned the demos step by
+# step (DTW-aligned, or phase-aligned as the assembly data, whose demos have each their own
+# times, 0.1 to 2 s a step, while a model's t is step / rate), so a step of a prediction
+# stands for a step of the demos. SPEED_FACTOR's measurement is in docs/architecture.md
+# (predict): the true held-out demos reach 0.96 (synthetic lab) and 1.23 (assembly) of the
+# largest train step, and the predictions that it flags turn 1.5 to 11 times as far.
 SPEED_FACTOR = 1.5
 
 
@@ -320,40 +319,41 @@ def faster_than_training(
     predicted: pd.DataFrame, request: DemoSet, training: DemoSet, source: str
 ) -> list[str]:
     """One warning per task and kind of motion (translation, rotation) for the scenes of
-    `request` whose prediction (TrajectoryRow rows, world mm) moves faster, somewhere, than
-    SPEED_FACTOR times the fastest of the task's recorded training demos (the project's
-    demos, train split, with trajectories; normalised or world mm) at the model's own steps.
-    Rotation is compared with the demos that have orientations only."""
+    `request` whose prediction (TrajectoryRow rows, world mm) moves farther in one step,
+    somewhere, than SPEED_FACTOR times the largest step of the task's recorded training demos
+    (the project's demos, train split, with trajectories; normalised or world mm). Rotation is
+    compared with the demos that have orientations only."""
     train = training.split("train").to_world()
     train = train.select(train.recorded_ids)
     assert train.trajectories is not None, "faster_than_training: training without trajectories"
-    seen = peak_speeds(train.trajectories).set_index("demo_id")
-    asked = peak_speeds(predicted).set_index("demo_id")
+    seen = largest_steps(train.trajectories).set_index("demo_id")
+    asked = largest_steps(predicted).set_index("demo_id")
+    time_of = predicted.set_index(["demo_id", "step"])["t"]
     warnings = []
     for task in sorted(request.index["task"].unique()):
         demos = train.index.loc[train.index["task"] == task]
         scenes = request.index.loc[request.index["task"] == task, "demo_id"]
-        kinds = [("mm_per_s", "t_mm", "mm/s", demos["demo_id"])]
-        kinds.append(("deg_per_s", "t_deg", "°/s", demos.loc[demos["has_orientation"], "demo_id"]))
-        for column, at, unit, ids in kinds:
+        kinds = [("mm", "step_mm", "translates", demos["demo_id"])]
+        kinds.append(("deg", "step_deg", "turns", demos.loc[demos["has_orientation"], "demo_id"]))
+        for column, at, what, ids in kinds:
             if not len(ids):  # no train demo (request_demos names the task) or none oriented
                 continue
-            fastest = seen.loc[ids, column].to_numpy(np.float64)
-            limit = SPEED_FACTOR * float(fastest.max())
-            speeds = asked.loc[scenes, column].to_numpy(np.float64)
-            fast = np.flatnonzero(speeds > limit)
+            largest = seen.loc[ids, column].to_numpy(np.float64)
+            moved = asked.loc[scenes, column].to_numpy(np.float64)
+            fast = np.flatnonzero(moved > SPEED_FACTOR * largest.max())
             if not len(fast):
                 continue
-            first = int(fast[0])
-            when = float(asked.loc[scenes, at].to_numpy(np.float64)[first])
-            what = "translates" if unit == "mm/s" else "turns"
+            scene = str(scenes.iloc[int(fast[0])])
+            step = int(asked.loc[scenes, at].to_numpy()[int(fast[0])])
+            seconds = float(time_of[(scene, step + 1)] - time_of[(scene, step)])
+            unit = "mm" if column == "mm" else "°"
             warnings.append(
                 f"{source}: the predicted gripper of {len(fast)} of the {len(scenes)} scenes of "
-                f"task {task!r} {what} faster than {SPEED_FACTOR:g} times the fastest training "
-                f"demo, e.g. scene {str(scenes.iloc[first])!r}: {speeds[first]:.0f} {unit} at "
-                f"t = {when:.2f} s (the fastest training demo, "
-                f"{str(ids.iloc[int(fastest.argmax())])!r}: {fastest.max():.0f} {unit}); look "
-                "at it (--plot) before a robot runs it"
+                f"task {task!r} {what} farther in one step than {SPEED_FACTOR:g} times the "
+                f"largest step of a training demo, e.g. scene {scene!r}: {moved[fast[0]]:.1f} "
+                f"{unit} from step {step} to {step + 1} ({seconds:.3g} s; the largest training "
+                f"step: {largest.max():.1f} {unit}, {str(ids.iloc[int(largest.argmax())])!r}); "
+                "look at it (--plot) before a robot runs it"
             )
     return warnings
 
