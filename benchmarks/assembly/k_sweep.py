@@ -62,7 +62,9 @@ def run_k(params: dict, k: int, seeds: list[int]) -> None:
     entry.update(zip(EPOCH_KEYS, (epochs, warmup, epochs), strict=True))
     (HERE / "params.yaml").write_text(yaml.safe_dump(sweep, sort_keys=False))
     print(f"K={k}: seeds {seeds}, transformer {epochs} epochs (warm-up {warmup})", flush=True)
-    env = {**os.environ, "DVC_NO_ANALYTICS": "1"}
+    # the stages run `python -m stages...`: this interpreter's venv must come first on PATH
+    path = os.pathsep.join([str(Path(sys.executable).parent), os.environ.get("PATH", "")])
+    env = {**os.environ, "DVC_NO_ANALYTICS": "1", "PATH": path}
     subprocess.run(
         [sys.executable, "-m", "dvc", "repro", "benchmarks/assembly/dvc.yaml"],
         cwd=ROOT,
