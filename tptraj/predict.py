@@ -241,6 +241,13 @@ def training_lengths(demos: DemoSet, normalised: Path) -> dict[str, int]:
         raise ValueError(f"{normalised}/index.parquet: {err} (or pass --steps)") from err
 
 
+def recorded_train_split(training: DemoSet) -> DemoSet:
+    """`training`'s recorded demos of the train split (normalised or world mm), in world mm:
+    what the request checks compare a new scene and its prediction with."""
+    train = training.split("train").to_world()
+    return train.select(train.recorded_ids)
+
+
 # A sanity check of units and typos, not a novelty detector: the rotation augmentation alone
 # takes the synthetic lab's training objects up to 3.6 times as far as the recorded ones.
 FAR_FACTOR = 5.0
@@ -255,8 +262,7 @@ def far_from_training(
     word. training: the project's demos (its train split is used), normalised or world mm."""
     # a task with one recorded object has no spread: the trajectories' scale stands in
     floor = training.stats.scale if training.stats is not None else 0.0
-    train = training.split("train").to_world()
-    train = train.select(train.recorded_ids)
+    train = recorded_train_split(training)
     task_of = train.index.set_index("demo_id")["task"]
     seen = train.scenes.assign(task=train.scenes["demo_id"].map(task_of))
     requested = objects[["x", "y", "z"]].to_numpy(np.float64)
@@ -323,8 +329,7 @@ def faster_than_training(
     somewhere, than SPEED_FACTOR times the largest step of the task's recorded training demos
     (the project's demos, train split, with trajectories; normalised or world mm). Rotation is
     compared with the demos that have orientations only."""
-    train = training.split("train").to_world()
-    train = train.select(train.recorded_ids)
+    train = recorded_train_split(training)
     assert train.trajectories is not None, "faster_than_training: training without trajectories"
     seen = largest_steps(train.trajectories).set_index("demo_id")
     asked = largest_steps(predicted).set_index("demo_id")
